@@ -12,6 +12,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/StopDecision.msg"
   "msg/EpisodeInfo.msg"
   "msg/EpisodeResult.msg"
+  "msg/DaggerDecision.msg"
   "srv/StartEpisode.srv"
   "srv/OracleWaypoint.srv"
   DEPENDENCIES std_msgs sensor_msgs geometry_msgs
