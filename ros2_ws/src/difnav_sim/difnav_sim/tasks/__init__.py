@@ -1,0 +1,1 @@
+"""VLN-CE tasks: R2R-CE episodes, instruction generation, metrics, dataset generation, the lock-step env."""
