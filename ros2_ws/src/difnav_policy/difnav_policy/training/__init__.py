@@ -1,0 +1,1 @@
+"""Training of the DifNav policy from episode bags."""
