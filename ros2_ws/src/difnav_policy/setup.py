@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 PACKAGE = "difnav_policy"
@@ -9,6 +11,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/checkpoints", glob("checkpoints/*.pt") + glob("checkpoints/*.json")
+         + glob("checkpoints/*.md")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -19,6 +23,7 @@ setup(
     entry_points={
         "console_scripts": [
             "instruct = difnav_policy.nodes.instruct:main",
+            "navigator = difnav_policy.nodes.navigator_node:main",
         ],
     },
 )

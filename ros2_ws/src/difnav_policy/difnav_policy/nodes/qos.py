@@ -1,0 +1,16 @@
+"""QoS profiles of the DifNav streams, chosen per stream (shared by the policy nodes)."""
+
+from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy,
+                       qos_profile_sensor_data)
+
+# Panoramas: keep only the newest (a stale one is dropped, never queued). Reliable by default
+# because the simulator is lock-step (a lost panorama would stall the episode); robots that
+# publish sensor-data (best effort) QoS are matched with the `sensor_qos` parameter.
+PANORAMA_QOS = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
+                          reliability=QoSReliabilityPolicy.RELIABLE,
+                          durability=QoSDurabilityPolicy.VOLATILE)
+PANORAMA_SENSOR_QOS = qos_profile_sensor_data
+ODOM_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
+COMMAND_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
+EPISODE_QOS = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
+                         durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
