@@ -463,9 +463,10 @@ def _result_to_dict(msg: Any) -> dict:
     return out
 
 
-def read_episode_bag(path: str | os.PathLike) -> EpisodeRecord:
+def read_episode_bag(path: str | os.PathLike, images: bool = True) -> EpisodeRecord:
     """Decode an episode bag. Each /dagger/decision is paired with the latest /panorama logged at
     or before it (the lock-step simulator publishes one panorama per executed goal).
+    images=False leaves DecisionRecord.rgb/depth None (when cached features replace them).
 
     Raises BagError for a partial bag, a bag that does not open, or one without /episode.
     """
@@ -521,7 +522,9 @@ def read_episode_bag(path: str | os.PathLike) -> EpisodeRecord:
                 continue
             if panorama is None:
                 try:
-                    panorama = panorama_to_numpy(panorama_raw[1])
+                    panorama = panorama_to_numpy(panorama_raw[1]) if images else PanoramaArrays(
+                        None, None, np.asarray(panorama_raw[1].headings, dtype=np.float32),
+                        float(panorama_raw[1].hfov), float(panorama_raw[1].max_depth))
                 except ValueError as err:
                     raise BagError(f"{path}: panorama at {panorama_raw[0]}: {err}") from err
             decisions.append(DecisionRecord(

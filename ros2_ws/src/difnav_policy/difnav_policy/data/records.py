@@ -13,8 +13,8 @@ class DecisionRecord:
     """One DAgger decision and the panorama the policy saw when it took it (odom frame, metres)."""
 
     step: int
-    rgb: np.ndarray  # [V, H, W, 3] uint8
-    depth: np.ndarray  # [V, H, W] float32, metres along each view axis
+    rgb: np.ndarray | None  # [V, H, W, 3] uint8; None when read without images
+    depth: np.ndarray | None  # [V, H, W] float32, metres along each view axis
     headings: np.ndarray  # [V] float32, view headings relative to base_link +x [rad]
     pose: tuple[float, float, float, float]  # agent (x, y, z, yaw) at the decision
     label_valid: bool
