@@ -1,0 +1,199 @@
+"""DifNavPolicy: frozen encoders + state encoder + diffusion (or regression) head + distance head.
+
+The trainable part works on frozen features, so a trainer can encode each panorama and each
+instruction once (encode_panorama_frozen / encode_instruction_frozen) and cache the results.
+Frozen encoders are built on first use and are not part of the module's state_dict: they are
+rebuilt from their wheels (or configured local files).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn as nn
+
+from .config import DifNavConfig
+from .diffusion_head import DiffusionHead, select_sample
+from .distance_head import DistanceHead
+from .encoders import (
+    EfficientNetLite0Encoder,
+    MiniLMInstructionEncoder,
+    ResNet50DepthEncoder,
+    build_rgb_encoder,
+    preprocess_depth,
+)
+from .regression_head import RegressionHead
+from .state_encoder import StateEncoder
+
+
+@dataclass
+class ActOutput:
+    samples: torch.Tensor  # [B, N, horizon, 2] metres, agent frame (x forward, y left)
+    chosen: torch.Tensor  # [B, horizon, 2] the executed sample (config.sample_selection)
+    predicted_distance: torch.Tensor  # [B] metres (NaN for the classification stop modes)
+    stop: torch.Tensor  # [B] bool
+    stop_score: torch.Tensor  # [B] stop when stop_score < threshold
+    threshold: float
+
+
+class DifNavPolicy(nn.Module):
+    def __init__(self, config: DifNavConfig):
+        super().__init__()
+        config.validate()
+        self.config = config
+        self.__dict__["_frozen"] = {}
+        if config.rgb_encoder == "efficientnet_lite0":
+            rgb_dim = EfficientNetLite0Encoder.out_dim
+        else:
+            rgb_dim = self._frozen_encoder("rgb").out_dim
+        depth_dim = None
+        if config.depth_encoder == "resnet50":
+            depth_dim = self._frozen_encoder("depth").out_dim
+        self.state_encoder = StateEncoder(config, rgb_dim, depth_dim)
+        if config.action_head == "diffusion":
+            self.action_head = DiffusionHead.from_config(config)
+        else:
+            self.action_head = RegressionHead(config.hidden_size, config.horizon, 2, config.regression_hidden)
+        self.distance_head = DistanceHead(config)
+        spacing = 1.1 * config.waypoint_spacing
+        self.register_buffer("action_min", torch.full((config.horizon, 2), -spacing))
+        self.register_buffer("action_max", torch.full((config.horizon, 2), spacing))
+
+    # ----- frozen encoders -------------------------------------------------------------
+    @property
+    def device(self) -> torch.device:
+        return self.action_min.device
+
+    def _frozen_encoder(self, name: str) -> nn.Module:
+        enc = self._frozen.get(name)
+        if enc is None:
+            if name == "rgb":
+                enc = build_rgb_encoder(self.config)
+            elif name == "depth":
+                enc = ResNet50DepthEncoder(self.config.depth_weights, self.config.depth_input_size)
+            elif name == "text":
+                enc = MiniLMInstructionEncoder(self.config.max_instruction_tokens)
+            else:
+                raise KeyError(name)
+            self._frozen[name] = enc
+        if "action_min" in self._buffers:
+            enc.to(self.device)
+        return enc
+
+    def frozen_parameter_count(self) -> int:
+        """Parameters of the frozen encoders built so far (not in state_dict, not trained)."""
+        return sum(p.numel() for enc in self._frozen.values() for p in enc.parameters())
+
+    @torch.inference_mode()
+    def encode_panorama_frozen(self, rgb: torch.Tensor, depth: torch.Tensor) -> dict[str, torch.Tensor]:
+        """rgb uint8 [B, V, H, W, 3], depth float metres [B, V, H, W] ->
+        {'rgb': [B, V, Drgb], 'depth': [B, V, 1, s, s] in [0, 1] (depth CNN) or [B, V, Dd]}."""
+        if rgb.dim() != 5 or rgb.shape[-1] != 3:
+            raise ValueError(f"rgb must be [B, V, H, W, 3] uint8, got {tuple(rgb.shape)}")
+        if depth.dim() != 4:
+            raise ValueError(f"depth must be [B, V, H, W], got {tuple(depth.shape)}")
+        if rgb.shape[:2] != depth.shape[:2]:
+            raise ValueError(f"rgb {tuple(rgb.shape[:2])} and depth {tuple(depth.shape[:2])} differ in [B, V]")
+        b, v = rgb.shape[:2]
+        rgb_feat = self._frozen_encoder("rgb")(rgb.reshape(b * v, *rgb.shape[2:]).to(self.device))
+        d = preprocess_depth(depth.reshape(b * v, *depth.shape[2:]).to(self.device),
+                             self.config.depth_input_size, self.config.max_depth)
+        if self.config.depth_encoder == "resnet50":
+            d = self._frozen_encoder("depth")(d)
+        return {"rgb": rgb_feat.view(b, v, -1).clone(), "depth": d.view(b, v, *d.shape[1:]).clone()}
+
+    @torch.inference_mode()
+    def encode_instruction_frozen(self, texts: list[str]) -> dict[str, torch.Tensor]:
+        """{'tokens': [B, L, 384] float, 'mask': [B, L] bool}, L <= max_instruction_tokens."""
+        tokens, mask = self._frozen_encoder("text")(list(texts) if not isinstance(texts, str) else texts)
+        return {"tokens": tokens.clone(), "mask": mask.clone()}
+
+    # ----- action normalisation ----------------------------------------------------------
+    def set_action_stats(self, action_min, action_max) -> None:
+        lo = torch.as_tensor(action_min, dtype=torch.float32, device=self.device)
+        hi = torch.as_tensor(action_max, dtype=torch.float32, device=self.device)
+        shape = (self.config.horizon, 2)
+        if lo.shape != shape or hi.shape != shape:
+            raise ValueError(f"action stats must be {list(shape)}, got {tuple(lo.shape)} and {tuple(hi.shape)}")
+        if not bool(torch.isfinite(lo).all() and torch.isfinite(hi).all()) or bool((hi <= lo).any()):
+            raise ValueError(f"action stats need finite min < max, got min {lo.tolist()} max {hi.tolist()}")
+        self.action_min.copy_(lo)
+        self.action_max.copy_(hi)
+
+    def fit_action_stats(self, actions, margin: float = 1e-3) -> None:
+        """Min-max stats from actions [N, horizon, 2] metres; a degenerate axis gets +-margin."""
+        a = torch.as_tensor(actions, dtype=torch.float32)
+        if a.dim() != 3 or a.shape[1:] != (self.config.horizon, 2) or a.shape[0] == 0:
+            raise ValueError(f"actions must be [N>0, {self.config.horizon}, 2], got {tuple(a.shape)}")
+        lo, hi = a.amin(dim=0), a.amax(dim=0)
+        flat = (hi - lo) < 2 * margin
+        lo = torch.where(flat, lo - margin, lo)
+        hi = torch.where(flat, hi + margin, hi)
+        self.set_action_stats(lo, hi)
+
+    def normalise_action(self, action: torch.Tensor) -> torch.Tensor:
+        return (2.0 * (action - self.action_min) / (self.action_max - self.action_min) - 1.0).clamp(-1.0, 1.0)
+
+    def unnormalise_action(self, action_norm: torch.Tensor) -> torch.Tensor:
+        return (action_norm + 1.0) * 0.5 * (self.action_max - self.action_min) + self.action_min
+
+    # ----- training and acting -------------------------------------------------------------
+    def _to_device(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        return {k: (v.to(self.device) if isinstance(v, torch.Tensor) else v) for k, v in batch.items()}
+
+    def state(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """S_t [B, hidden_size]."""
+        return self.state_encoder(self._to_device(batch))
+
+    def compute_loss(self, batch: dict[str, torch.Tensor], generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+        """L = L_WP + lambda * L_dist. Keys: pano_rgb, pano_depth [B, 1+H, V, ...], history_mask,
+        history_geometry, headings, instr_tokens, instr_mask, action [B, horizon, 2] metres,
+        distance [B] metres, stop [B] bool."""
+        for key in ("action", "distance", "stop"):
+            if key not in batch:
+                raise ValueError(f"compute_loss batch lacks {key!r}")
+        batch = self._to_device(batch)
+        s = self.state_encoder(batch)
+        action = batch["action"].float()
+        if action.shape[1:] != (self.config.horizon, 2):
+            raise ValueError(f"action must be [B, {self.config.horizon}, 2], got {tuple(action.shape)}")
+        action_loss = self.action_head.loss(s, self.normalise_action(action), generator=generator)
+        dist_loss = self.distance_head.loss(self.distance_head(s), batch["distance"], batch["stop"])
+        loss = action_loss + self.config.distance_loss_weight * dist_loss
+        return {"loss": loss, "diffusion": action_loss.detach(), "distance": dist_loss.detach()}
+
+    @torch.inference_mode()
+    def act(self, batch: dict[str, torch.Tensor], num_samples: int | None = None,
+            generator: torch.Generator | None = None) -> ActOutput:
+        n = self.config.num_samples if num_samples is None else int(num_samples)
+        was_training = self.training
+        self.eval()
+        try:
+            s = self.state(batch)
+            samples_norm = self.action_head.sample(s, n, generator=generator)
+            samples = self.unnormalise_action(samples_norm)
+            idx = select_sample(samples, self.config.sample_selection, generator=generator)
+            chosen = samples[torch.arange(samples.shape[0], device=samples.device), idx]
+            metres, score, stop = self.distance_head.decide(self.distance_head(s))
+        finally:
+            self.train(was_training)
+        return ActOutput(samples, chosen, metres, stop, score, float(self.distance_head.threshold))
+
+    def train(self, mode: bool = True) -> "DifNavPolicy":
+        if mode and isinstance(self.action_head, DiffusionHead):
+            self.action_head.set_fast_network(None)
+        return super().train(mode)
+
+    def optimize_for_inference(self, example_batch_size: int = 8) -> None:
+        """Trace and freeze the U-Net for sampling (about 2x faster on CPU). Undone by train()."""
+        if not isinstance(self.action_head, DiffusionHead):
+            return
+        self.eval()
+        net = self.action_head.noise_pred_net
+        x = torch.zeros(example_batch_size, self.config.horizon, 2, device=self.device)
+        t = torch.zeros(example_batch_size, dtype=torch.long, device=self.device)
+        c = torch.zeros(example_batch_size, self.config.hidden_size, device=self.device)
+        with torch.no_grad():
+            traced = torch.jit.freeze(torch.jit.trace(net, (x, t, c), check_trace=False))
+        self.action_head.set_fast_network(traced)

@@ -1,0 +1,165 @@
+"""Cross-modal state encoder (paper Sec. State Encoding).
+
+Per view: O = LN(W_V V_rgb) + LN(W_D V_depth) + LN(W_L [sin, cos heading]); a panorama
+transformer gives O'. Instruction: frozen MiniLM token states, projected, plus position and token
+type embeddings, through trainable transformer layers: W_hat.
+Trajectory tokens T (newest first): the current point, then up to H past decision points, each
+Avg(O') of the panorama seen there + LN(W_t [d/30, sin, cos, path/30, steps/10]) + u (embedding
+of the number of decision steps since that point; 0 for the current point, whose geometry is
+[0, 0, 1, 0, 0]). The current point is part of the trajectory as in the paper's T_t, so the
+instruction reaches the state even without any history.
+Cross-modal layers: T cross-attends to W_hat, then self-attention over [O'_t; T].
+S_t = the output of the current point's trajectory token (after a final LayerNorm).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn as nn
+
+from ..history import HISTORY_GEOMETRY_DIM, STEP_SCALE
+from .config import DifNavConfig
+from .encoders import MINILM_DIM, DepthCNN
+
+
+def _encoder_layer(config: DifNavConfig) -> nn.TransformerEncoderLayer:
+    d = config.hidden_size
+    return nn.TransformerEncoderLayer(
+        d, config.num_heads, 4 * d, config.dropout, activation="gelu", batch_first=True, norm_first=True
+    )
+
+
+def _encoder(config: DifNavConfig, layers: int) -> nn.Module:
+    if layers == 0:
+        return nn.Identity()
+    return nn.TransformerEncoder(_encoder_layer(config), layers, enable_nested_tensor=False)
+
+
+class LinearLN(nn.Module):
+    def __init__(self, d_in: int, d_out: int):
+        super().__init__()
+        self.linear = nn.Linear(d_in, d_out)
+        self.norm = nn.LayerNorm(d_out)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.norm(self.linear(x))
+
+
+class CrossModalLayer(nn.Module):
+    """Trajectory tokens attend to the instruction, then self-attention over [panorama; trajectory]."""
+
+    def __init__(self, config: DifNavConfig):
+        super().__init__()
+        d = config.hidden_size
+        self.norm_q = nn.LayerNorm(d)
+        self.norm_kv = nn.LayerNorm(d)
+        self.cross = nn.MultiheadAttention(d, config.num_heads, dropout=config.dropout, batch_first=True)
+        self.drop = nn.Dropout(config.dropout)
+        self.self_layer = _encoder_layer(config)
+
+    def forward(self, pano, traj, traj_pad, instr, instr_pad):
+        kv = self.norm_kv(instr)
+        attn, _ = self.cross(self.norm_q(traj), kv, kv, key_padding_mask=instr_pad, need_weights=False)
+        traj = traj + self.drop(attn)
+        x = torch.cat([pano, traj], dim=1)
+        pad = torch.cat([torch.zeros_like(pano[..., 0], dtype=torch.bool), traj_pad], dim=1)
+        x = self.self_layer(x, src_key_padding_mask=pad)
+        return x[:, : pano.shape[1]], x[:, pano.shape[1]:]
+
+
+class StateEncoder(nn.Module):
+    def __init__(self, config: DifNavConfig, rgb_dim: int, depth_feature_dim: int | None = None):
+        super().__init__()
+        d = config.hidden_size
+        self.config = config
+        if config.depth_encoder == "cnn":
+            self.depth_cnn = DepthCNN(config.depth_cnn_channels)
+            depth_dim = self.depth_cnn.out_dim
+        else:
+            if depth_feature_dim is None:
+                raise ValueError("a frozen depth encoder needs depth_feature_dim")
+            self.depth_cnn = None
+            depth_dim = depth_feature_dim
+        self.rgb_proj = LinearLN(rgb_dim, d)
+        self.depth_proj = LinearLN(depth_dim, d)
+        self.angle_proj = LinearLN(2, d)
+        self.pano_drop = nn.Dropout(config.dropout)
+        self.panorama_encoder = _encoder(config, config.panorama_layers)
+
+        self.word_proj = nn.Linear(MINILM_DIM, d)
+        self.position_embedding = nn.Embedding(config.max_instruction_tokens, d)
+        self.token_type_embedding = nn.Embedding(2, d)
+        self.instr_norm = nn.LayerNorm(d)
+        self.instr_drop = nn.Dropout(config.dropout)
+        self.instruction_encoder = _encoder(config, config.instruction_layers)
+
+        self.geometry_proj = LinearLN(HISTORY_GEOMETRY_DIM, d)
+        self.step_embedding = nn.Embedding(config.max_step_embedding, d)
+        self.modality_embedding = nn.Embedding(2, d)
+        self.cross_layers = nn.ModuleList(CrossModalLayer(config) for _ in range(config.cross_modal_layers))
+        self.out_norm = nn.LayerNorm(d)
+
+    def encode_panoramas(self, rgb: torch.Tensor, depth: torch.Tensor, headings: torch.Tensor) -> torch.Tensor:
+        """rgb [N, V, Drgb], depth [N, V, 1, h, w] (cnn) or [N, V, Dd], headings [N, V] -> O' [N, V, D]."""
+        n, v = rgb.shape[:2]
+        if self.depth_cnn is not None:
+            depth_feat = self.depth_cnn(depth.reshape(n * v, *depth.shape[2:])).view(n, v, -1)
+        else:
+            depth_feat = depth
+        angle = torch.stack([headings.sin(), headings.cos()], dim=-1)
+        obs = self.rgb_proj(rgb) + self.depth_proj(depth_feat) + self.angle_proj(angle)
+        return self.panorama_encoder(self.pano_drop(obs))
+
+    def encode_instruction(self, tokens: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        length = tokens.shape[1]
+        if length > self.config.max_instruction_tokens:
+            raise ValueError(f"instruction has {length} tokens, max_instruction_tokens is "
+                             f"{self.config.max_instruction_tokens}")
+        if not bool(mask.any(dim=1).all()):
+            raise ValueError("every instruction needs at least one valid token (instr_mask row all False)")
+        pos = torch.arange(length, device=tokens.device)
+        x = self.word_proj(tokens) + self.position_embedding(pos)[None] + self.token_type_embedding.weight[0]
+        x = self.instr_drop(self.instr_norm(x))
+        if isinstance(self.instruction_encoder, nn.Identity):
+            return x
+        return self.instruction_encoder(x, src_key_padding_mask=~mask)
+
+    def forward(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """S_t [B, D] from the feature batch (see DifNavPolicy.compute_loss for the keys)."""
+        rgb = batch["pano_rgb"]
+        depth = batch["pano_depth"]
+        b, slots = rgb.shape[:2]
+        h = slots - 1
+        hist_mask = batch["history_mask"].bool()
+        if hist_mask.shape != (b, h):
+            raise ValueError(f"history_mask must be [{b}, {h}] for pano slots {slots}, got {tuple(hist_mask.shape)}")
+        geom = batch["history_geometry"].float()
+        if geom.shape != (b, h, HISTORY_GEOMETRY_DIM):
+            raise ValueError(f"history_geometry must be [{b}, {h}, {HISTORY_GEOMETRY_DIM}], got {tuple(geom.shape)}")
+        headings = batch["headings"].float()
+        if headings.shape != (b, rgb.shape[2]):
+            raise ValueError(f"headings must be [{b}, {rgb.shape[2]}], got {tuple(headings.shape)}")
+
+        # Only the current and the valid past panoramas go through the panorama encoder.
+        valid = torch.cat([torch.ones(b, 1, dtype=torch.bool, device=rgb.device), hist_mask], dim=1)
+        idx = valid.flatten().nonzero().squeeze(-1)
+        heads = headings[:, None].expand(b, slots, -1).reshape(b * slots, -1)
+        flat_rgb = rgb.reshape(b * slots, *rgb.shape[2:]).float()
+        flat_depth = depth.reshape(b * slots, *depth.shape[2:]).float()
+        enc = self.encode_panoramas(flat_rgb[idx], flat_depth[idx], heads[idx])
+        pano_all = enc.new_zeros(b * slots, *enc.shape[1:]).index_copy(0, idx, enc).view(b, slots, *enc.shape[1:])
+        pano_now = pano_all[:, 0]
+        pooled = pano_all.mean(dim=2)
+
+        current_geom = geom.new_tensor([0.0, 0.0, 1.0, 0.0, 0.0]).expand(b, 1, -1)
+        all_geom = torch.cat([current_geom, geom], dim=1)
+        steps = (all_geom[..., 4] * STEP_SCALE).round().long().clamp(0, self.config.max_step_embedding - 1)
+        traj = pooled + self.geometry_proj(all_geom) + self.step_embedding(steps) + self.modality_embedding.weight[1]
+        pano = pano_now + self.modality_embedding.weight[0]
+        traj_pad = ~valid
+
+        instr = self.encode_instruction(batch["instr_tokens"].float(), batch["instr_mask"].bool())
+        instr_pad = ~batch["instr_mask"].bool()
+        for layer in self.cross_layers:
+            pano, traj = layer(pano, traj, traj_pad, instr, instr_pad)
+        return self.out_norm(traj[:, 0])
