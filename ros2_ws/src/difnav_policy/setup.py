@@ -24,6 +24,7 @@ setup(
         "console_scripts": [
             "instruct = difnav_policy.nodes.instruct:main",
             "navigator = difnav_policy.nodes.navigator_node:main",
+            "dagger_expert = difnav_policy.nodes.dagger_expert_node:main",
         ],
     },
 )

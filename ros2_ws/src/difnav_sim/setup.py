@@ -18,6 +18,8 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "simulator = difnav_sim.nodes.simulator_node:main",
+            "make_dataset = difnav_sim.tasks.dataset:main",
         ],
     },
 )

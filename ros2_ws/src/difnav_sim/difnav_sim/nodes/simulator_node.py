@@ -1,0 +1,248 @@
+"""`ros2 run difnav_sim simulator`: the VLN-CE simulator as a ROS 2 node.
+
+Lock-step: exactly one /odom + /panorama after an episode starts and after each executed
+/waypoint_goal, so that training and evaluation are reproducible whatever the machine's speed.
+/stop (stop=true) ends the episode; every episode end publishes an EpisodeResult. Serves
+/start_episode and /oracle_waypoint. The environment itself is difnav_sim.tasks.env.VLNCEEnv.
+"""
+
+import math
+import sys
+
+import rclpy
+from geometry_msgs.msg import Point, PoseStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
+from sensor_msgs.msg import Image
+from std_msgs.msg import Header
+
+from difnav_msgs.msg import EpisodeInfo, EpisodeResult, Panorama, StopDecision
+from difnav_msgs.srv import OracleWaypoint, StartEpisode
+from difnav_sim.nodes import messages
+from difnav_sim.tasks.env import EpisodeNotFoundError, InvalidGoalError, VLNCEEnv
+
+RELIABLE = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
+PANORAMA_QOS = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
+                     durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def describe(text):
+    return ParameterDescriptor(description=text)
+
+
+class SimulatorNode(Node):
+    def __init__(self):
+        super().__init__("simulator")
+        self.declare_parameter("dataset", "", describe(
+            "R2R-CE episode file ({split}.json.gz) or dataset directory (episodes/{split}/...); "
+            "empty: the procedural default dataset, generated on first use"))
+        self.declare_parameter("scenes_dir", "", describe(
+            "directory the episodes' scene_id paths are relative to; empty: beside the dataset"))
+        self.declare_parameter("split", "val_seen", describe("dataset split to serve"))
+        self.declare_parameter("width", 128, describe("width of each view [px]"))
+        self.declare_parameter("height", 128, describe("height of each view [px]"))
+        self.declare_parameter("num_views", 12, describe("views per panorama, evenly spaced"))
+        self.declare_parameter("hfov_deg", 90.0, describe("horizontal field of view per view [deg]"))
+        self.declare_parameter("max_depth", 10.0, describe("depth clip range [m]"))
+        self.declare_parameter("max_steps", 0, describe(
+            "decisions before an episode ends without a stop; 0: the environment default"))
+        self.declare_parameter("max_step_length", 0.75, describe(
+            "waypoint goals farther than this [m] are clipped (and counted)"))
+        self.declare_parameter("seed", 0, describe("seed of everything random in the simulator"))
+        self.declare_parameter("frame_id", "odom", describe("frame of odometry and accepted goals"))
+        self.declare_parameter("auto_start", True, describe("start the first episode at startup"))
+        self.declare_parameter("auto_advance", False, describe(
+            "start the next episode of the split when one ends"))
+
+        p = {name: self.get_parameter(name).value for name in (
+            "dataset", "scenes_dir", "split", "width", "height", "num_views", "hfov_deg",
+            "max_depth", "max_steps", "max_step_length", "seed", "frame_id")}
+        self.frame_id = p["frame_id"]
+        dataset = p["dataset"]
+        if not dataset:
+            from difnav_sim.tasks.dataset import ensure_default_dataset
+            self.get_logger().info("no dataset given: using the procedural default dataset")
+            dataset = str(ensure_default_dataset())
+        self.env = VLNCEEnv(
+            dataset, split=p["split"], scenes_dir=p["scenes_dir"] or None,
+            width=p["width"], height=p["height"], num_views=p["num_views"],
+            hfov=math.radians(p["hfov_deg"]), max_depth=p["max_depth"],
+            max_steps=p["max_steps"] or None, max_step_length=p["max_step_length"], seed=p["seed"])
+        self.get_logger().info(f"serving {len(self.env.episode_ids)} episodes of split "
+                               f"'{p['split']}' from {dataset}")
+
+        self.panorama_pub = self.create_publisher(Panorama, "panorama", PANORAMA_QOS)
+        self.odom_pub = self.create_publisher(Odometry, "odom", RELIABLE)
+        self.episode_pub = self.create_publisher(EpisodeInfo, "episode", LATCHED)
+        self.result_pub = self.create_publisher(EpisodeResult, "episode_result", RELIABLE)
+        self.create_subscription(PoseStamped, "waypoint_goal", self.on_goal, RELIABLE)
+        self.create_subscription(StopDecision, "stop", self.on_stop, RELIABLE)
+        self.create_service(StartEpisode, "start_episode", self.on_start_episode)
+        self.create_service(OracleWaypoint, "oracle_waypoint", self.on_oracle)
+        self.running = False
+        if self.get_parameter("auto_start").value:
+            self.start("")
+
+    # ----------------------------------------------------------------------------- episodes
+    def start(self, episode_id: str, split: str = ""):
+        if self.running:
+            self.finish("new_episode")
+        observation = self.env.reset(episode_id or None, split=split or None)
+        self.running = True
+        info = self.episode_info()
+        self.episode_pub.publish(info)
+        self.get_logger().info(f"episode {info.episode_id} in {info.scene_id}: "
+                               f"{info.instruction[:100]!r}")
+        self.publish_observation(observation)
+        return info
+
+    def finish(self, end_reason: str):
+        metrics = self.env.result(end_reason)
+        self.running = False
+        self.result_pub.publish(self.result_message(metrics, end_reason))
+        self.get_logger().info(
+            f"episode {self.env.episode.episode_id} ended ({end_reason}): "
+            f"SR {metrics.success:.0f} SPL {metrics.spl:.2f} NE {metrics.navigation_error:.2f} m "
+            f"TL {metrics.trajectory_length:.2f} m collisions {metrics.collisions}")
+        if self.get_parameter("auto_advance").value:
+            self.start("")
+
+    # ------------------------------------------------------------------------------ streams
+    def header(self):
+        return Header(stamp=self.get_clock().now().to_msg(), frame_id=self.frame_id)
+
+    def publish_observation(self, observation):
+        frame, pose = observation.frame, observation.pose
+        header = self.header()
+        odom = Odometry(header=header, child_frame_id="base_link")
+        messages.fill_pose(odom.pose.pose, pose)
+        self.odom_pub.publish(odom)
+        body = Header(stamp=header.stamp, frame_id="base_link")
+        self.panorama_pub.publish(messages.panorama(Panorama, Image, frame, body))
+
+    def on_goal(self, msg: PoseStamped):
+        if not self.running:
+            self.get_logger().warning("waypoint goal without a running episode ignored",
+                                      throttle_duration_sec=5.0)
+            return
+        if msg.header.frame_id not in ("", self.frame_id):
+            self.env.reject_goal(f"unknown frame '{msg.header.frame_id}'")
+            self.get_logger().warning(f"goal in unknown frame '{msg.header.frame_id}' rejected "
+                                      f"(expected '{self.frame_id}')")
+            self.publish_observation(self.env.observation())
+            return
+        goal = (msg.pose.position.x, msg.pose.position.y, msg.pose.position.z)
+        try:
+            outcome = self.env.step(goal)
+        except InvalidGoalError as error:
+            self.get_logger().warning(f"goal rejected: {error}")
+            self.publish_observation(self.env.observation())
+            return
+        if outcome.clipped:
+            self.get_logger().warning("goal beyond the step length clipped",
+                                      throttle_duration_sec=5.0)
+        if outcome.done:
+            self.finish("max_steps")
+        else:
+            self.publish_observation(outcome.observation)
+
+    def on_stop(self, msg: StopDecision):
+        if msg.stop and self.running:
+            self.env.stop()
+            self.finish("stop")
+
+    # ----------------------------------------------------------------------------- services
+    def on_start_episode(self, request, response):
+        try:
+            response.episode = self.start(request.episode_id, request.split)
+            response.success, response.message = True, f"episode {response.episode.episode_id} started"
+        except (EpisodeNotFoundError, KeyError, ValueError, OSError) as error:
+            response.success, response.message = False, f"cannot start episode: {error}"
+            self.get_logger().error(response.message)
+        return response
+
+    def on_oracle(self, request, response):
+        if not self.running:
+            response.success, response.message = False, "no episode is running"
+            return response
+        p, q = request.pose.position, request.pose.orientation
+        given = any(abs(v) > 0 for v in (p.x, p.y, p.z, q.x, q.y, q.z, q.w))
+        pose = (p.x, p.y, p.z, messages.yaw_from_quaternion(q)) if given else None
+        radius = request.radius if request.radius > 0 else 0.5
+        try:
+            answer = self.env.oracle(pose, radius)
+        except ValueError as error:
+            response.success, response.message = False, f"oracle failed: {error}"
+            return response
+        response.success, response.message = True, "ok"
+        response.waypoint = messages.point(Point, answer.waypoint)
+        response.geodesic_distance = float(answer.geodesic_distance)
+        response.stop = bool(answer.stop)
+        return response
+
+    # ----------------------------------------------------------------------------- messages
+    def episode_info(self) -> EpisodeInfo:
+        episode = self.env.episode
+        info = EpisodeInfo(header=self.header())
+        info.episode_id = str(episode.episode_id)
+        info.trajectory_id = str(episode.trajectory_id)
+        info.scene_id = str(episode.scene_id)
+        info.scene_category = episode.scene_category or ""
+        info.split = self.env.split
+        info.instruction = episode.instruction
+        messages.fill_pose(info.start, (*episode.start_position, episode.start_yaw))
+        info.goal = messages.point(Point, episode.goal_position)
+        info.success_radius = float(episode.success_radius)
+        info.geodesic_distance = float(episode.geodesic_distance)
+        info.reference_path = [messages.point(Point, p) for p in episode.reference_path]
+        info.max_steps = int(self.env.max_steps)
+        return info
+
+    def result_message(self, metrics, end_reason: str) -> EpisodeResult:
+        episode = self.env.episode
+        msg = EpisodeResult(header=self.header())
+        msg.episode_id = str(episode.episode_id)
+        msg.scene_id = str(episode.scene_id)
+        msg.scene_category = episode.scene_category or ""
+        msg.end_reason = end_reason
+        msg.success = bool(metrics.success)
+        msg.oracle_success = bool(metrics.oracle_success)
+        msg.trajectory_length = float(metrics.trajectory_length)
+        msg.navigation_error = float(metrics.navigation_error)
+        msg.spl = float(metrics.spl)
+        msg.ndtw = float(metrics.ndtw)
+        msg.sdtw = float(metrics.sdtw)
+        msg.collisions = int(metrics.collisions)
+        msg.steps = int(metrics.steps)
+        msg.rejected_goals = int(metrics.rejected_goals)
+        msg.clipped_goals = int(metrics.clipped_goals)
+        msg.trajectory = [messages.point(Point, p) for p in self.env.trajectory]
+        return msg
+
+
+def main(argv=None):
+    rclpy.init(args=argv)
+    try:
+        node = SimulatorNode()
+    except Exception as error:  # startup errors (dataset, mesh) end the process with a clear line
+        print(f"simulator: cannot start: {type(error).__name__}: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node.running and rclpy.ok():
+            node.finish("shutdown")
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
