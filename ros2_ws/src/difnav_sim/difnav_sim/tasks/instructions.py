@@ -127,7 +127,8 @@ class RouteDescriber:
         stop = self._stop(points, annotations, room_track)
         used = {stop.landmark} if stop.landmark else set()
         events.extend(self._landmarks(points, annotations, used))
-        events.sort(key=lambda e: (e.index, ["start", "turn", "stairs", "enter", "landmark"].index(e.kind)))
+        # an initial turn on the spot comes before leaving the start room
+        events.sort(key=lambda e: (e.index, ["turn", "start", "stairs", "enter", "landmark"].index(e.kind)))
         events = self._straights(events, arc)
         events.append(stop)
         return RouteDescription(events, rooms)
@@ -413,7 +414,8 @@ class InstructionGenerator:
             elif e.kind == "stop":
                 clauses.append(self._stop(e, rng))
             i += 1
-        return self._sentences(clauses, style, rng)
+        turns_first = bool(events) and events[0].kind == "turn"
+        return self._sentences(clauses, style, rng, opener=style == "steps" and not turns_first)
 
     @staticmethod
     def _turn(e: RouteEvent, rng) -> str:
@@ -441,10 +443,10 @@ class InstructionGenerator:
         return _say(rng, STOP_PLAIN)
 
     @staticmethod
-    def _sentences(clauses: list[str], style: str, rng) -> str:
+    def _sentences(clauses: list[str], style: str, rng, opener: bool) -> str:
         if not clauses:
             clauses = ["stop"]
-        text = _say(rng, OPENERS) if style == "steps" else ""
+        text = _say(rng, OPENERS) if opener else ""
         for k, clause in enumerate(clauses):
             if k == 0:
                 piece = clause

@@ -1,0 +1,310 @@
+"""Generate an R2R-CE dataset on procedural scenes: scenes, routes, instructions and splits.
+
+Layout of a dataset directory::
+
+    <out>/scenes/<scene_id>/<scene_id>.glb (+ .json annotations)
+    <out>/episodes/<split>/<split>.json.gz (+ <split>_gt.json.gz)   R2R-CE files, all categories
+    <out>/dataset.json                                              manifest, written last
+
+Per category, train and val_seen share scenes (different routes) and val_unseen uses new scenes,
+as in R2R. Each route (trajectory) gets several instructions, each its own episode sharing the
+trajectory_id.
+"""
+from __future__ import annotations
+
+import argparse
+import fcntl
+import json
+import math
+import os
+import shutil
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .episode import Episode, R2RDataset, Vocabulary, discrete_actions, save_r2r
+from .instructions import InstructionGenerator
+
+GENERATOR_VERSION = "1"
+SPLITS = ("train", "val_seen", "val_unseen")
+MANIFEST = "dataset.json"
+DEFAULT_CONFIG = dict(scenes_per_category=2, unseen_scenes_per_category=1, episodes_per_scene=4,
+                      val_episodes_per_scene=2, seed=0, min_distance=4.0, max_distance=14.0)
+
+
+class RouteSamplingError(RuntimeError):
+    """No route with the requested geodesic length exists in a scene."""
+
+
+@dataclass
+class Route:
+    start: np.ndarray
+    goal: np.ndarray
+    geodesic_distance: float
+    path: np.ndarray  # [M, 3], 0.25 m apart, start and goal included
+
+
+def _scene_seed(seed: int, category_index: int, scene_index: int) -> int:
+    return int(np.random.SeedSequence([seed, category_index, scene_index]).generate_state(1)[0])
+
+
+def sample_routes(floor, rng: np.random.Generator, count: int, min_distance: float, max_distance: float,
+                  levels: Sequence[float] = (), between_floors: float = 0.0, spacing: float = 0.25,
+                  goal_candidates: int = 64, max_attempts: int | None = None) -> list[Route]:
+    """Start/goal pairs on the largest component with geodesic distance in [min, max].
+
+    With between_floors > 0 (and more than one level) that fraction of routes must change level.
+    """
+    from ..navigation.geodesic import GeodesicField, shortest_path
+
+    component = floor.largest_component()
+    routes: list[Route] = []
+    attempts = 0
+    max_attempts = max_attempts or 40 * max(count, 1)
+    level_heights = np.asarray(sorted(levels), dtype=np.float64)
+    multi_level = len(level_heights) > 1
+    while len(routes) < count and attempts < max_attempts:
+        attempts += 1
+        want_climb = multi_level and len(routes) < math.ceil(between_floors * count)
+        start = np.asarray(floor.sample_point(rng, component), dtype=np.float64)
+        field = GeodesicField(floor, start)
+        goals = np.array([floor.sample_point(rng, component) for _ in range(goal_candidates)], dtype=np.float64)
+        distances = np.asarray(field.distance(goals), dtype=np.float64).reshape(-1)
+        ok = np.isfinite(distances) & (distances >= min_distance) & (distances <= max_distance)
+        if want_climb:
+            ok &= np.abs(goals[:, 2] - start[2]) > 0.5 * float(np.min(np.diff(level_heights)))
+        if not np.any(ok):
+            continue
+        k = int(rng.choice(np.flatnonzero(ok)))
+        path = np.asarray(shortest_path(floor, start, goals[k], spacing=spacing), dtype=np.float64)
+        if len(path) < 2:
+            continue
+        routes.append(Route(start, goals[k], float(distances[k]), path))
+    return routes
+
+
+def _start_yaw(rng: np.random.Generator, path: np.ndarray, facing_away: float) -> float:
+    """Uniformly random, or with probability facing_away turned away from the route's first leg."""
+    if rng.random() < facing_away:
+        k = min(4, len(path) - 1)
+        d = path[k, :2] - path[0, :2]
+        return math.remainder(math.atan2(d[1], d[0]) + math.pi + rng.uniform(-0.3, 0.3), 2 * math.pi)
+    return float(rng.uniform(-math.pi, math.pi))
+
+
+class _Counter:
+    def __init__(self):
+        self.episode = 0
+        self.trajectory = 0
+
+
+def _episodes_for_routes(routes: list[Route], scene, category: str, rng: np.random.Generator,
+                         counter: _Counter, instructions_per_route: int, facing_away: float) -> list[Episode]:
+    episodes = []
+    for route in routes:
+        yaw = _start_yaw(rng, route.path, facing_away)
+        generator = InstructionGenerator(seed=int(rng.integers(2**31)))
+        texts = generator.generate(route.path, scene.annotations, n=instructions_per_route, start_yaw=yaw)
+        trajectory_id = str(counter.trajectory)
+        counter.trajectory += 1
+        actions = discrete_actions(route.path, yaw)
+        for text in texts:
+            episodes.append(Episode(
+                episode_id=str(counter.episode), trajectory_id=trajectory_id, scene_id=scene.scene_id,
+                start_position=route.path[0], start_yaw=yaw, goal_position=route.path[-1],
+                success_radius=3.0, geodesic_distance=route.geodesic_distance, instruction=text,
+                instruction_tokens=[], reference_path=route.path, scene_category=category,
+                gt_locations=route.path, gt_actions=actions,
+                scene_file=f"{scene.scene_id}/{scene.scene_id}.glb"))
+            counter.episode += 1
+    return episodes
+
+
+def make_dataset(out_dir, categories: Sequence[str] | None = None, scenes_per_category: int = 2,
+                 episodes_per_scene: int = 4, seed: int = 0, min_distance: float = 4.0,
+                 max_distance: float = 14.0, unseen_scenes_per_category: int | None = None,
+                 val_episodes_per_scene: int | None = None, instructions_per_route: int = 3,
+                 facing_away: float = 0.25, between_floors: float = 0.5, progress: bool = True) -> dict:
+    """Generate scenes and R2R-CE splits under out_dir; returns the manifest (also dataset.json).
+
+    episodes_per_scene counts routes (trajectories) per scene in train; val_seen and val_unseen
+    use val_episodes_per_scene (default: half, at least 1). Each route becomes
+    instructions_per_route episodes. Stairs scenes make between_floors of their routes change level.
+    """
+    from ..navigation.navigability import NavigableFloor
+    from ..scenes.procedural import CATEGORIES, generate_scene
+    from ..scenes.scene import save_scene
+
+    categories = tuple(categories or CATEGORIES)
+    unknown = [c for c in categories if c not in CATEGORIES]
+    if unknown:
+        raise ValueError(f"unknown scene categories {unknown}; known: {list(CATEGORIES)}")
+    if scenes_per_category < 1 or episodes_per_scene < 1 or instructions_per_route < 1:
+        raise ValueError("scenes_per_category, episodes_per_scene and instructions_per_route must be >= 1")
+    if not 0 < min_distance < max_distance:
+        raise ValueError(f"need 0 < min_distance < max_distance, got {min_distance}, {max_distance}")
+    unseen = max(1, scenes_per_category // 2) if unseen_scenes_per_category is None else unseen_scenes_per_category
+    val_routes = max(1, episodes_per_scene // 2) if val_episodes_per_scene is None else val_episodes_per_scene
+    out = Path(out_dir)
+    (out / MANIFEST).unlink(missing_ok=True)
+    plan = [(c, k, k < scenes_per_category) for c in categories for k in range(scenes_per_category + unseen)]
+    split_episodes: dict[str, list[Episode]] = {s: [] for s in SPLITS}
+    scenes_of: dict[str, dict[str, list[str]]] = {s: {c: [] for c in categories} for s in SPLITS}
+    counter = _Counter()
+    try:
+        from tqdm import tqdm
+        bar = tqdm(plan, desc="scenes", unit="scene", disable=not progress, file=sys.stderr)
+    except ImportError:
+        bar = plan
+    for category, k, seen in bar:
+        scene_seed = _scene_seed(seed, CATEGORIES.index(category), k)
+        scene = generate_scene(category, scene_seed)
+        scene.scene_id = f"{category}_{k:03d}"
+        if scene.annotations is not None:
+            scene.annotations.scene_id = scene.scene_id
+        save_scene(scene, out / "scenes" / scene.scene_id)
+        floor = NavigableFloor.from_mesh(scene.mesh)
+        rng = np.random.default_rng(scene_seed)
+        levels = scene.annotations.levels if scene.annotations is not None else ()
+        climb = between_floors if category == "stairs" else 0.0
+        wanted = {"train": episodes_per_scene, "val_seen": val_routes} if seen else {"val_unseen": val_routes}
+        for split, count in wanted.items():
+            routes = sample_routes(floor, rng, count, min_distance, max_distance, levels, climb)
+            if not routes:
+                raise RouteSamplingError(
+                    f"scene {scene.scene_id}: no route with geodesic distance in [{min_distance}, {max_distance}] m")
+            split_episodes[split].extend(_episodes_for_routes(
+                routes, scene, category, rng, counter, instructions_per_route, facing_away))
+            scenes_of[split][category].append(scene.scene_id)
+    vocab = Vocabulary.from_texts(e.instruction for s in SPLITS for e in split_episodes[s])
+    for split in SPLITS:
+        for episode in split_episodes[split]:
+            episode.instruction_tokens = vocab.encode(episode.instruction)
+        save_r2r(R2RDataset(split_episodes[split], vocab), out / "episodes" / split / f"{split}.json.gz")
+    manifest = {
+        "generator": "difnav_sim.tasks.dataset", "version": GENERATOR_VERSION,
+        "config": dict(categories=list(categories), scenes_per_category=scenes_per_category,
+                       unseen_scenes_per_category=unseen, episodes_per_scene=episodes_per_scene,
+                       val_episodes_per_scene=val_routes, instructions_per_route=instructions_per_route,
+                       seed=seed, min_distance=min_distance, max_distance=max_distance,
+                       facing_away=facing_away, between_floors=between_floors),
+        "vocab_size": len(vocab),
+        "splits": {},
+    }
+    for split in SPLITS:
+        per_category = {}
+        for category in categories:
+            members = [e for e in split_episodes[split] if e.scene_category == category]
+            per_category[category] = {"episodes": len(members),
+                                      "trajectories": len({e.trajectory_id for e in members}),
+                                      "scenes": scenes_of[split][category]}
+        manifest["splits"][split] = {"episodes": len(split_episodes[split]),
+                                     "trajectories": len({e.trajectory_id for e in split_episodes[split]}),
+                                     "per_category": per_category}
+    (out / MANIFEST).write_text(json.dumps(manifest, indent=1))
+    return manifest
+
+
+def load_manifest(dataset_dir) -> dict:
+    path = Path(dataset_dir) / MANIFEST
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: no dataset manifest (not a generated dataset, or unfinished)") from None
+
+
+def split_path(dataset_dir, split: str) -> Path:
+    """<dataset_dir>/episodes/<split>/<split>.json.gz"""
+    return Path(dataset_dir) / "episodes" / split / f"{split}.json.gz"
+
+
+def default_dataset_dir() -> Path:
+    """$DIFNAV_DATA_DIR, else ~/.cache/difnav."""
+    env = os.environ.get("DIFNAV_DATA_DIR")
+    return Path(env).expanduser() if env else Path.home() / ".cache" / "difnav"
+
+
+def ensure_default_dataset(progress: bool = False) -> Path:
+    """The small default dataset in default_dataset_dir()/default, generated once.
+
+    Safe to call from several processes: generation happens in a private directory under a file
+    lock and is moved into place only when complete.
+    """
+    root = default_dataset_dir()
+    target = root / "default"
+    root.mkdir(parents=True, exist_ok=True)
+    expected = dict(DEFAULT_CONFIG)
+    with open(root / ".default.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if _is_current(target, expected):
+            return target
+        partial = root / f".default.partial-{os.getpid()}"
+        shutil.rmtree(partial, ignore_errors=True)
+        make_dataset(partial, progress=progress, **expected)
+        if target.exists():
+            shutil.rmtree(target)
+        os.replace(partial, target)
+    return target
+
+
+def _is_current(target: Path, expected: dict) -> bool:
+    try:
+        manifest = load_manifest(target)
+    except (FileNotFoundError, json.JSONDecodeError):
+        return False
+    config = manifest.get("config", {})
+    return manifest.get("version") == GENERATOR_VERSION and all(config.get(k) == v for k, v in expected.items())
+
+
+def _summary(manifest: dict) -> str:
+    lines = [f"{'split':<11}{'category':<14}{'scenes':>7}{'routes':>8}{'episodes':>10}"]
+    for split, info in manifest["splits"].items():
+        for category, c in info["per_category"].items():
+            lines.append(f"{split:<11}{category:<14}{len(c['scenes']):>7}{c['trajectories']:>8}{c['episodes']:>10}")
+        lines.append(f"{split:<11}{'all':<14}{'':>7}{info['trajectories']:>8}{info['episodes']:>10}")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from ..scenes.procedural import CATEGORIES
+
+    parser = argparse.ArgumentParser(prog="make_dataset", description=__doc__.split("\n")[0])
+    parser.add_argument("--out", type=Path, default=None,
+                        help="dataset directory (default: the default dataset under $DIFNAV_DATA_DIR or ~/.cache/difnav)")
+    parser.add_argument("--categories", nargs="+", default=list(CATEGORIES), choices=list(CATEGORIES))
+    parser.add_argument("--scenes-per-category", type=int, default=DEFAULT_CONFIG["scenes_per_category"],
+                        help="scenes for train and val_seen per category")
+    parser.add_argument("--unseen-scenes-per-category", type=int, default=None,
+                        help="new scenes for val_unseen per category (default: half, at least 1)")
+    parser.add_argument("--episodes-per-scene", type=int, default=DEFAULT_CONFIG["episodes_per_scene"],
+                        help="train routes per scene; each route gives --instructions-per-route episodes")
+    parser.add_argument("--val-episodes-per-scene", type=int, default=None,
+                        help="val_seen / val_unseen routes per scene (default: half of --episodes-per-scene)")
+    parser.add_argument("--instructions-per-route", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--min-distance", type=float, default=DEFAULT_CONFIG["min_distance"])
+    parser.add_argument("--max-distance", type=float, default=DEFAULT_CONFIG["max_distance"])
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    if args.out is None:
+        out = ensure_default_dataset(progress=not args.no_progress)
+        manifest = load_manifest(out)
+    else:
+        out = args.out
+        try:
+            manifest = make_dataset(
+                out, args.categories, args.scenes_per_category, args.episodes_per_scene, args.seed,
+                args.min_distance, args.max_distance, args.unseen_scenes_per_category,
+                args.val_episodes_per_scene, args.instructions_per_route, progress=not args.no_progress)
+        except (ValueError, RouteSamplingError) as error:
+            parser.exit(2, f"make_dataset: error: {error}\n")
+    print(f"dataset in {out}")
+    print(_summary(manifest))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,327 @@
+"""VLNCEEnv: the lock-step VLN-CE environment behind the simulator node (plain Python).
+
+Like habitat-lab's Env, it holds an episode iterator over one split and the episode's measures.
+The action space is DifNav's: one waypoint goal in the world frame per decision. The agent turns
+toward it and walks at most max_step_length with sliding collisions (navigation.motion), then a
+new RGB-D panorama is rendered. An episode ends on stop(), after max_steps decisions
+("max_steps"), or when another episode starts ("new_episode").
+"""
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from .episode import Episode, R2RDataset, load_r2r
+from .metrics import EpisodeMetrics, compute_metrics
+
+DEFAULT_MAX_STEPS = 500
+
+
+class EpisodeNotFoundError(KeyError):
+    """No episode with the requested id in the split."""
+
+    def __init__(self, episode_id, split: str = ""):
+        self.episode_id = episode_id
+        super().__init__(f"no episode with episode_id {episode_id!r}" + (f" in split {split!r}" if split else ""))
+
+    def __str__(self) -> str:
+        return self.args[0]
+
+
+class InvalidGoalError(ValueError):
+    """A waypoint goal that cannot be executed (NaN, infinite, wrong shape)."""
+
+
+class EpisodeNotRunningError(RuntimeError):
+    """step/stop/oracle called with no episode running."""
+
+
+class Observation(NamedTuple):
+    frame: object  # rendering.panorama.PanoramaFrame
+    pose: tuple  # (x, y, z_floor, yaw)
+
+
+@dataclass
+class StepOutcome:
+    observation: Observation
+    collided: bool
+    clipped: bool
+    done: bool
+
+
+@dataclass
+class _SceneState:
+    scene: object
+    floor: object
+    renderer: object
+    motion: object
+
+
+class VLNCEEnv:
+    """Lock-step VLN-CE env over one split of an R2R-CE dataset.
+
+    dataset: an R2RDataset, a `{split}.json.gz` path, or a dataset directory (then split picks
+    `<dir>/episodes/<split>/<split>.json.gz`). Scenes, their navigable floor and renderer are
+    loaded lazily and cached (the max_cached_scenes most recently used).
+    """
+
+    def __init__(self, dataset, split: str = "val_unseen", scenes_dir=None, width: int = 128,
+                 height: int = 128, num_views: int = 12, hfov: float = math.radians(90),
+                 max_depth: float = 10.0, max_steps: int | None = DEFAULT_MAX_STEPS,
+                 max_step_length: float = 0.75, seed: int = 0, max_cached_scenes: int = 4):
+        max_steps = DEFAULT_MAX_STEPS if max_steps is None else max_steps
+        if max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+        if not max_step_length > 0:
+            raise ValueError(f"max_step_length must be > 0, got {max_step_length}")
+        self.scenes_dir = None if scenes_dir is None else Path(scenes_dir)
+        self._root = self._dataset_root(dataset)
+        self._splits: dict[str, R2RDataset] = {}
+        self.split = split
+        self.dataset = self._load(dataset, split)
+        self.render_settings = dict(width=width, height=height, num_views=num_views, hfov=hfov,
+                                    max_depth=max_depth)
+        self.max_steps_default = int(max_steps)
+        self.max_step_length = float(max_step_length)
+        self.rng = np.random.default_rng(seed)
+        self.max_cached_scenes = max(1, int(max_cached_scenes))
+        self._scenes: OrderedDict[str, _SceneState] = OrderedDict()
+        self._next = 0
+        self._episode: Episode | None = None
+        self._state: _SceneState | None = None
+        self._done = True
+        self._pose: tuple | None = None
+        self._trajectory: list = []
+        self.steps = self.collisions = self.contacts = self.rejected_goals = self.clipped_goals = 0
+        self.last_result: EpisodeMetrics | None = None
+
+    @staticmethod
+    def _dataset_root(dataset) -> Path | None:
+        """The directory holding episodes/<split>/ (None for a dataset object or a lone file)."""
+        if isinstance(dataset, R2RDataset):
+            return None
+        path = Path(dataset)
+        if path.is_dir():
+            return path
+        root = path.resolve().parent.parent.parent
+        return root if path.parent.parent.name == "episodes" else None
+
+    def _load(self, dataset, split: str) -> R2RDataset:
+        if split in self._splits:
+            return self._splits[split]
+        if isinstance(dataset, R2RDataset):
+            loaded = dataset
+        else:
+            path = Path(dataset)
+            if path.is_dir():
+                path = path / "episodes" / split / f"{split}.json.gz"
+            loaded = load_r2r(path, scenes_dir=self.scenes_dir)
+        if self.scenes_dir is not None:
+            loaded.scenes_dir = self.scenes_dir
+        if len(loaded) == 0:
+            raise ValueError(f"split {split!r} holds no episodes ({loaded.path})")
+        self._splits[split] = loaded
+        return loaded
+
+    def use_split(self, split: str) -> None:
+        """Serve another split of the same dataset directory (the episode order restarts)."""
+        if split == self.split:
+            return
+        if split not in self._splits and self._root is None:
+            raise ValueError(f"cannot switch to split {split!r}: the dataset was not given as a dataset "
+                             f"directory (<dir>/episodes/<split>/<split>.json.gz)")
+        self.dataset = self._load(self._root, split) if split not in self._splits else self._splits[split]
+        self.split = split
+        self._next = 0
+
+    # ------------------------------------------------------------- scenes
+
+    def _scene_state(self, episode: Episode) -> _SceneState:
+        from ..navigation.motion import MotionModel
+        from ..navigation.navigability import NavigableFloor
+        from ..rendering.panorama import PanoramaRenderer
+        from ..scenes.scene import load_scene
+
+        key = episode.scene_file
+        if key in self._scenes:
+            self._scenes.move_to_end(key)
+            return self._scenes[key]
+        scene = load_scene(self.dataset.scene_path(episode))
+        floor = NavigableFloor.from_mesh(scene.mesh)
+        state = _SceneState(scene, floor, PanoramaRenderer(scene.mesh, **self.render_settings),
+                            MotionModel(floor))
+        self._scenes[key] = state
+        while len(self._scenes) > self.max_cached_scenes:
+            self._scenes.popitem(last=False)
+        return state
+
+    # ------------------------------------------------------------- properties
+
+    @property
+    def episode(self) -> Episode | None:
+        return self._episode
+
+    @property
+    def pose(self) -> tuple:
+        return self._pose
+
+    @property
+    def done(self) -> bool:
+        return self._done
+
+    @property
+    def episode_ids(self) -> list[str]:
+        return self.dataset.episode_ids
+
+    @property
+    def trajectory(self) -> np.ndarray:
+        """Positions after each decision, start included [N, 3]."""
+        return np.array(self._trajectory, dtype=np.float64)
+
+    @property
+    def max_steps(self) -> int:
+        if self._episode is not None and self._episode.max_steps:
+            return int(self._episode.max_steps)
+        return self.max_steps_default
+
+    @property
+    def floor(self):
+        return None if self._state is None else self._state.floor
+
+    @property
+    def scene(self):
+        return None if self._state is None else self._state.scene
+
+    # ------------------------------------------------------------- episode control
+
+    def reset(self, episode_id=None, split: str | None = None) -> Observation:
+        """Start an episode: the given one, or the next of the split in order (cycling).
+
+        split (optional) switches to another split of the dataset directory first.
+        """
+        if split:
+            self.use_split(split)
+        if episode_id is None or episode_id == "":
+            episode = self.dataset.episodes[self._next % len(self.dataset)]
+        else:
+            if episode_id not in self.dataset:
+                raise EpisodeNotFoundError(episode_id, self.split)
+            episode = self.dataset.get(episode_id)
+        if not self._done:
+            self.end("new_episode")
+        self._next = self.dataset.episodes.index(episode) + 1
+        from ..navigation.geodesic import GeodesicField
+        from ..navigation.oracle import GeodesicOracle
+
+        state = self._scene_state(episode)
+        start = state.floor.snap(episode.start_position, max_distance=1.0)
+        if start is None:
+            raise ValueError(f"episode {episode.episode_id}: start {episode.start_position.tolist()} is not on "
+                             f"the navigable floor of scene {episode.scene_id}")
+        goal = state.floor.snap(episode.goal_position, max_distance=1.0)
+        goal = episode.goal_position if goal is None else np.asarray(goal, dtype=np.float64)
+        self._episode, self._state = episode, state
+        self._goal = goal
+        self._goal_field = GeodesicField(state.floor, goal)
+        self._oracle = GeodesicOracle(state.floor, goal, episode.reference_path, episode.success_radius)
+        start = np.asarray(start, dtype=np.float64)
+        self._pose = (float(start[0]), float(start[1]), float(start[2]), float(episode.start_yaw))
+        self._trajectory = [start.copy()]
+        self.steps = 0
+        self.collisions = 0
+        self.contacts = 0
+        self.rejected_goals = 0
+        self.clipped_goals = 0
+        self._done = False
+        self.last_result = None
+        return self.observation()
+
+    def observation(self) -> Observation:
+        """The panorama at the current pose."""
+        if self._state is None:
+            raise EpisodeNotRunningError("no episode has been started: call reset()")
+        return Observation(self._state.renderer.render(self._pose), self._pose)
+
+    def _require_running(self, what: str):
+        if self._done or self._episode is None:
+            raise EpisodeNotRunningError(f"{what}: no episode running (call reset())")
+
+    def step(self, goal_xyz_world) -> StepOutcome:
+        """Walk toward a world-frame waypoint goal (clipped to max_step_length); one decision."""
+        self._require_running("step")
+        goal = np.asarray(goal_xyz_world, dtype=np.float64)
+        if goal.shape != (3,) or not np.all(np.isfinite(goal)):
+            self.rejected_goals += 1
+            raise InvalidGoalError(f"waypoint goal must be a finite [x, y, z], got {goal_xyz_world!r}")
+        x, y, z, _ = self._pose
+        offset = goal[:2] - np.array([x, y])
+        distance = float(np.hypot(*offset))
+        clipped = distance > self.max_step_length
+        if clipped:
+            goal = goal.copy()
+            goal[:2] = np.array([x, y]) + offset * (self.max_step_length / distance)
+            self.clipped_goals += 1
+        result = self._state.motion.step(self._pose, goal)
+        self._pose = tuple(float(v) for v in result.pose)
+        self._trajectory.append(np.array(self._pose[:3]))
+        self.steps += 1
+        if result.collided:
+            self.collisions += 1
+        self.contacts += int(getattr(result, "contacts", int(result.collided)))
+        if self.steps >= self.max_steps:
+            self.end("max_steps")
+        return StepOutcome(self.observation(), bool(result.collided), bool(clipped), self._done)
+
+    def reject_goal(self, reason: str = "") -> None:
+        """Count a waypoint goal refused before reaching step() (e.g. an unknown frame)."""
+        self._require_running(f"reject_goal ({reason})" if reason else "reject_goal")
+        self.rejected_goals += 1
+
+    def stop(self) -> EpisodeMetrics:
+        """The agent decides to stop: the episode ends and is scored."""
+        self._require_running("stop")
+        return self.end("stop")
+
+    def end(self, end_reason: str) -> EpisodeMetrics:
+        """End the running episode for end_reason (stop, max_steps, new_episode, shutdown)."""
+        self._require_running("end")
+        self.last_result = self.result(end_reason)
+        self._done = True
+        return self.last_result
+
+    def distance_to_goal(self, point) -> float:
+        """Geodesic distance from a point to the goal (Euclidean where the floor has no path)."""
+        d = float(np.asarray(self._goal_field.distance(np.asarray(point, dtype=np.float64))).reshape(-1)[0])
+        if math.isfinite(d):
+            return d
+        return float(np.linalg.norm(np.asarray(point, dtype=np.float64) - self._goal))
+
+    def result(self, end_reason: str) -> EpisodeMetrics:
+        """The measures of the episode so far (ended or not)."""
+        if self._episode is None:
+            raise EpisodeNotRunningError("result: no episode has been started")
+        if not self._done or self.last_result is None:
+            episode = self._episode
+            reference = episode.gt_locations if episode.gt_locations is not None else episode.reference_path
+            return compute_metrics(
+                self.trajectory, episode.goal_position, reference, episode.geodesic_distance,
+                episode_id=episode.episode_id, scene_id=episode.scene_id,
+                scene_category=episode.scene_category, end_reason=end_reason,
+                distance_to_goal=self.distance_to_goal, success_distance=episode.success_radius,
+                collisions=self.collisions, steps=self.steps, rejected_goals=self.rejected_goals,
+                clipped_goals=self.clipped_goals)
+        return self.last_result
+
+    def oracle(self, pose=None, radius: float = 0.5):
+        """The geodesic expert's waypoint from pose (default: the agent's pose)."""
+        if self._episode is None:
+            raise EpisodeNotRunningError("oracle: no episode has been started")
+        query = self._pose if pose is None else tuple(float(v) for v in pose)
+        if len(query) != 4 or not all(math.isfinite(v) for v in query):
+            raise ValueError(f"pose must be a finite (x, y, z, yaw), got {pose!r}")
+        return self._oracle.waypoint(query, radius)
