@@ -62,11 +62,18 @@ class DaggerExpertNode(Node):
             "directory receiving one bag per episode"))
         self.declare_parameter("storage", "mcap", describe("rosbag2 storage: mcap or sqlite3"))
         self.declare_parameter("seed", 0, describe("seed of the alpha draws"))
+        self.declare_parameter("expert_only", False, describe(
+            "act on every new panorama without a policy (no navigator running); needs alpha 1. "
+            "This is how the first demonstrations are recorded before any checkpoint exists"))
         self.declare_parameter("watchdog", 30.0, describe(
             "seconds without a panorama after an executed goal before the episode is considered "
             "lost (simulator died): the bag is closed"))
 
         self.mixer = DaggerMixer(self.get_parameter("alpha").value, self.get_parameter("seed").value)
+        self.expert_only = self.get_parameter("expert_only").value
+        if self.expert_only and self.mixer.alpha != 1.0:
+            raise ValueError(f"expert_only needs alpha 1 (got {self.mixer.alpha}): without a "
+                             "policy there is no other action to execute")
         self.bag_dir = Path(self.get_parameter("bag_dir").value)
         self.storage = self.get_parameter("storage").value
         if self.storage not in ("mcap", "sqlite3"):
@@ -88,6 +95,7 @@ class DaggerExpertNode(Node):
 
         self.writer = None
         self.episode = None
+        self.in_episode = False
         self.odometry = None
         self.step = 0
         self.pending = {}
@@ -127,6 +135,7 @@ class DaggerExpertNode(Node):
             return
         self.close_bag("next episode started")
         self.episode, self.step, self.pending = msg, 0, {}
+        self.in_episode = True
         name = f"{msg.split or 'episode'}_{msg.episode_id}_{time.strftime('%Y%m%d-%H%M%S')}_{os.getpid()}"
         try:
             self.writer = EpisodeBagWriter(self.bag_dir / name, storage=self.storage).open()
@@ -136,13 +145,24 @@ class DaggerExpertNode(Node):
         self.record("/episode", msg)
 
     def on_result(self, msg: EpisodeResult):
+        if self.episode is None or msg.episode_id != self.episode.episode_id or not self.in_episode:
+            return  # the end of an episode this node did not record
         self.record("/episode_result", msg)
+        self.in_episode = False
         self.close_bag(f"episode ended: {msg.end_reason}")
         self.waiting_since = None
 
     def on_panorama(self, data: bytes):
         self.record("/panorama", data)
         self.waiting_since = None
+        if self.expert_only and self.in_episode:
+            # Stand in for the policy: an empty proposal (stop false) at the current pose.
+            stop = StopDecision(stop=False, predicted_distance=float("nan"),
+                                threshold=float("nan"))
+            stop.header.stamp = self.get_clock().now().to_msg()
+            key = self.key(stop.header)
+            self.pending[key] = {"stop": stop, "goal": None}
+            self.maybe_decide(key)
 
     def on_odometry(self, msg: Odometry):
         self.odometry = msg

@@ -19,7 +19,7 @@ from rclpy.node import Node
 from rclpy.time import Time
 from std_msgs.msg import String
 
-from difnav_msgs.msg import Panorama, StopDecision
+from difnav_msgs.msg import EpisodeResult, Panorama, StopDecision
 from difnav_policy.agent import InvalidObservationError, NavigatorAgent
 from difnav_policy.checkpoint import CheckpointError, load_checkpoint
 from difnav_policy.nodes.conversions import (InvalidPanoramaError, panorama_to_arrays,
@@ -63,6 +63,10 @@ class NavigatorNode(Node):
         self.create_subscription(Panorama, "panorama", self.on_panorama, qos)
         self.create_subscription(Odometry, "odom", self.on_odometry, ODOM_QOS)
         self.create_subscription(String, "instruction", self.on_instruction, COMMAND_QOS)
+        # A simulator that ends the episode itself (max steps) says so here; the navigator then
+        # waits for the next instruction instead of acting on the next episode's panorama.
+        self.create_subscription(EpisodeResult, "episode_result", self.on_episode_result,
+                                 COMMAND_QOS)
 
         self.odometry = None
         self.panorama = None
@@ -85,6 +89,12 @@ class NavigatorNode(Node):
         self.decisions = 0
         self.get_logger().info(f"new instruction, new episode: {text[:120]!r}")
         self.decide()
+
+    def on_episode_result(self, msg: EpisodeResult):
+        if self.active:
+            self.get_logger().info(f"episode {msg.episode_id} ended by the simulator "
+                                   f"({msg.end_reason}); waiting for the next instruction")
+        self.active = False
 
     def on_odometry(self, msg: Odometry):
         self.odometry = msg

@@ -1,0 +1,180 @@
+"""`ros2 run difnav_policy evaluate`: a checkpoint over an episode split, through the real ROS graph.
+
+The simulator and the navigator run as separate processes; this process starts each episode,
+sends its instruction and collects the simulator's EpisodeResult. Writes episodes.json/.csv,
+summary.json/.md (TL, NE, OSR, SR, SPL, nDTW, SDTW, collisions per scene category) and top-down
+PNGs of trajectories with the reference path and the diffusion samples of every decision.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+from tqdm import tqdm
+
+from difnav_policy.evaluation import report
+from difnav_policy.evaluation.runner import EpisodeRunner
+from difnav_policy.evaluation.stack import Stack
+
+
+def dataset_split_file(dataset: Path, split: str) -> Path:
+    if dataset.is_file():
+        return dataset
+    path = dataset / "episodes" / split / f"{split}.json.gz"
+    if not path.exists():
+        raise FileNotFoundError(f"no split '{split}' in dataset {dataset} (looked for {path})")
+    return path
+
+
+def select_episodes(dataset: Path, split: str, per_category: int | None, limit: int | None,
+                    episode_ids=None):
+    from difnav_sim.tasks.episode import load_r2r
+
+    r2r = load_r2r(dataset_split_file(dataset, split))
+    episodes = list(r2r)
+    if episode_ids:
+        wanted = [str(e) for e in episode_ids]
+        missing = [e for e in wanted if e not in r2r]
+        if missing:
+            raise KeyError(f"episodes not in split '{split}': {missing}")
+        episodes = [r2r.get(e) for e in wanted]
+    elif per_category:
+        by_category = defaultdict(list)
+        for episode in episodes:
+            by_category[episode.scene_category or "user"].append(episode)
+        episodes = [e for members in by_category.values() for e in members[:per_category]]
+    if limit:
+        episodes = episodes[:limit]
+    return r2r, episodes
+
+
+def checkpoint_observation(checkpoint: Path) -> dict:
+    """The observation a checkpoint expects (views, resolution, depth range), read from its config."""
+    from difnav_policy.checkpoint import read_checkpoint_config
+
+    config = read_checkpoint_config(checkpoint)
+    return {"num_views": config.num_views, "height": config.rgb_hw[0], "width": config.rgb_hw[1],
+            "max_depth": config.max_depth, "oracle_radius": config.waypoint_spacing}
+
+
+def simulator_params(dataset: Path, split: str, observation: dict, seed: int,
+                     max_steps: int) -> dict:
+    return {"dataset": str(dataset), "split": split, "auto_start": False,
+            "width": observation["width"], "height": observation["height"],
+            "num_views": observation["num_views"], "max_depth": observation["max_depth"],
+            "seed": seed, "max_steps": max_steps}
+
+
+def run_episodes(stack: Stack, episodes, split: str, timeout: float, progress: str,
+                 restart_simulator=None):
+    """Runs each episode once through the graph; a dead simulator is restarted (and the episode
+    retried once) when restart_simulator is given."""
+    runner = EpisodeRunner(f"difnav_runner_{int(time.time() * 1000) % 100000}")
+    runs, failures = [], []
+    try:
+        runner.wait_ready(timeout=180.0, liveness=stack.check)
+        for episode in tqdm(episodes, desc=progress, unit="episode"):
+            for attempt in range(2):
+                try:
+                    runs.append(runner.run(episode.episode_id, split, timeout=timeout,
+                                           liveness=stack.check))
+                    break
+                except (RuntimeError, TimeoutError) as error:
+                    if attempt == 0 and restart_simulator is not None:
+                        tqdm.write(f"episode {episode.episode_id}: {error}; restarting the simulator")
+                        restart_simulator()
+                        runner.wait_ready(timeout=180.0, liveness=stack.check)
+                        continue
+                    failures.append({"episode_id": episode.episode_id, "error": str(error)})
+                    tqdm.write(f"episode {episode.episode_id} failed: {error}")
+                    break
+    finally:
+        runner.close()
+    return runs, failures
+
+
+def evaluate(checkpoint: Path, dataset: Path, split: str, out_dir: Path, per_category=None,
+             limit=None, episode_ids=None, plots: int = 6, seed: int = 0, num_samples: int = 8,
+             max_steps: int = 0, timeout: float = 600.0, navigator_params=None) -> dict:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    r2r, episodes = select_episodes(dataset, split, per_category, limit, episode_ids)
+    observation = checkpoint_observation(checkpoint)
+    began = time.monotonic()
+    with Stack(out_dir / "logs") as stack:
+        stack.start("simulator", "difnav_sim", "simulator",
+                    params=simulator_params(dataset, split, observation, seed, max_steps))
+        stack.start("navigator", "difnav_policy", "navigator",
+                    params={"checkpoint": str(checkpoint), "num_samples": num_samples,
+                            "seed": seed, **(navigator_params or {})})
+        runs, failures = run_episodes(stack, episodes, split, timeout, f"evaluate {split}")
+    wall = time.monotonic() - began
+    rows = report.episode_rows(runs)
+    summary = report.summarise(rows)
+    report.write_results(out_dir, rows, summary, {
+        "checkpoint": str(checkpoint), "dataset": str(dataset), "split": split,
+        "failures": failures, "wall_time_s": wall,
+        "episodes_per_hour": 3600.0 * len(runs) / wall if wall > 0 else 0.0})
+    plot_runs(runs[:plots], r2r, out_dir)
+    return summary
+
+
+def plot_runs(runs, r2r, out_dir: Path) -> None:
+    from difnav_sim.scenes.scene import load_scene
+
+    scenes = {}
+    for run in runs:
+        episode = r2r.get(run.episode_id)
+        path = r2r.scene_path(episode)
+        if path not in scenes:
+            scenes[path] = load_scene(path)
+        report.plot_run(run, scenes[path], out_dir / f"episode_{run.episode_id}.png")
+
+
+def parse_args(argv):
+    from difnav_policy.resources import default_checkpoint_path
+
+    parser = argparse.ArgumentParser(prog="ros2 run difnav_policy evaluate", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--checkpoint", type=Path, default=default_checkpoint_path())
+    parser.add_argument("--dataset", type=Path, default=None,
+                        help="dataset directory or split file (default: the procedural default)")
+    parser.add_argument("--split", default="val_seen")
+    parser.add_argument("--per-category", type=int, default=None,
+                        help="first N episodes of each scene category")
+    parser.add_argument("--episodes", type=int, default=None, help="at most N episodes")
+    parser.add_argument("--episode-ids", nargs="*", default=None)
+    parser.add_argument("--out", type=Path, default=Path("out/evaluate"))
+    parser.add_argument("--plots", type=int, default=6, help="top-down PNGs of the first N episodes")
+    parser.add_argument("--num-samples", type=int, default=8)
+    parser.add_argument("--max-steps", type=int, default=0,
+                        help="decisions per episode before it ends (0: simulator default)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--timeout", type=float, default=600.0, help="seconds per episode")
+    return parser.parse_args(argv)
+
+
+def main(argv=None):
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    if not args.checkpoint.exists():
+        print(f"evaluate: checkpoint {args.checkpoint} does not exist", file=sys.stderr)
+        return 2
+    dataset = args.dataset
+    if dataset is None:
+        from difnav_sim.tasks.dataset import ensure_default_dataset
+        dataset = Path(ensure_default_dataset())
+    summary = evaluate(args.checkpoint, dataset, args.split, args.out, args.per_category,
+                       args.episodes, args.episode_ids, args.plots, args.seed, args.num_samples,
+                       args.max_steps, args.timeout)
+    print(report.markdown_table(summary))
+    print(f"results in {args.out}/ (episodes.csv, summary.md, episode_*.png)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

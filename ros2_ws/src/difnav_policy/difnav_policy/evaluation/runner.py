@@ -1,0 +1,122 @@
+"""Driving episodes through the ROS graph: /start_episode, then /instruction, until /episode_result.
+
+Used by `evaluate` and by the DAgger rounds; the simulator and the navigator (and the expert)
+are separate processes (evaluation.stack). Collects every decision's diffusion samples from
+/candidate_waypoints for the plots.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class EpisodeRun:
+    episode_id: str
+    scene_id: str
+    scene_category: str
+    instruction: str
+    goal: np.ndarray
+    reference_path: np.ndarray
+    result: dict
+    trajectory: np.ndarray
+    samples: list = field(default_factory=list)
+    wall_time_s: float = 0.0
+
+
+def _points(points) -> np.ndarray:
+    return np.array([[p.x, p.y, p.z] for p in points], dtype=np.float64).reshape(-1, 3)
+
+
+RESULT_FIELDS = ("end_reason", "success", "oracle_success", "trajectory_length",
+                 "navigation_error", "spl", "ndtw", "sdtw", "collisions", "steps",
+                 "rejected_goals", "clipped_goals")
+
+
+class EpisodeRunner:
+    """An rclpy node of the calling process. Call close() when done."""
+
+    def __init__(self, node_name: str = "difnav_episode_runner"):
+        import rclpy
+        from rclpy.node import Node
+        from std_msgs.msg import String
+        from geometry_msgs.msg import PoseArray
+
+        from difnav_msgs.msg import EpisodeResult
+        from difnav_msgs.srv import StartEpisode
+        from difnav_policy.nodes.qos import COMMAND_QOS
+
+        self.rclpy = rclpy
+        if not rclpy.ok():
+            rclpy.init()
+        self.node = Node(node_name)
+        self.StartEpisode = StartEpisode
+        self.start_client = self.node.create_client(StartEpisode, "start_episode")
+        self.instruction_pub = self.node.create_publisher(String, "instruction", COMMAND_QOS)
+        self.String = String
+        self.results: list = []
+        self.samples: list = []
+        self.node.create_subscription(EpisodeResult, "episode_result", self.results.append,
+                                      COMMAND_QOS)
+        self.node.create_subscription(PoseArray, "candidate_waypoints",
+                                      lambda m: self.samples.append(_points([p.position for p in m.poses])),
+                                      COMMAND_QOS)
+
+    def spin_until(self, predicate, timeout: float, liveness=None) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            if liveness is not None:
+                liveness()
+            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+        return predicate()
+
+    def wait_ready(self, timeout: float = 120.0, liveness=None) -> None:
+        """Until the simulator serves /start_episode and a navigator listens to /instruction."""
+        ok = self.spin_until(lambda: self.start_client.service_is_ready()
+                             and self.instruction_pub.get_subscription_count() > 0,
+                             timeout, liveness)
+        if not ok:
+            raise TimeoutError(
+                f"stack not ready after {timeout:.0f} s: start_episode service "
+                f"{'up' if self.start_client.service_is_ready() else 'missing'}, "
+                f"{self.instruction_pub.get_subscription_count()} instruction subscriber(s)")
+
+    def run(self, episode_id: str = "", split: str = "", timeout: float = 600.0,
+            liveness=None) -> EpisodeRun:
+        began = time.monotonic()
+        self.results.clear()
+        request = self.StartEpisode.Request(episode_id=str(episode_id), split=split)
+        future = self.start_client.call_async(request)
+        if not self.spin_until(future.done, 60.0, liveness):
+            raise TimeoutError(f"start_episode {episode_id!r} got no answer in 60 s")
+        response = future.result()
+        if not response.success:
+            raise RuntimeError(f"start_episode {episode_id!r} failed: {response.message}")
+        info = response.episode
+        self.samples.clear()
+        self.instruction_pub.publish(self.String(data=info.instruction))
+        def done():
+            return any(r.episode_id == info.episode_id and r.end_reason != "new_episode"
+                       for r in self.results)
+
+        if not self.spin_until(done, timeout, liveness):
+            raise TimeoutError(f"episode {info.episode_id} did not end within {timeout:.0f} s")
+        result = next(r for r in self.results
+                      if r.episode_id == info.episode_id and r.end_reason != "new_episode")
+        return EpisodeRun(
+            episode_id=info.episode_id, scene_id=info.scene_id,
+            scene_category=info.scene_category, instruction=info.instruction,
+            goal=np.array([info.goal.x, info.goal.y, info.goal.z]),
+            reference_path=_points(info.reference_path),
+            result={name: getattr(result, name) for name in RESULT_FIELDS},
+            trajectory=_points(result.trajectory), samples=list(self.samples),
+            wall_time_s=time.monotonic() - began)
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.rclpy.try_shutdown()

@@ -1,0 +1,124 @@
+"""Starting the stack's nodes as separate ROS processes (simulator, navigator, dagger_expert).
+
+Executables are resolved exactly as `ros2 run` does (ament index prefix + lib/PKG/EXE), so this
+works on a full ROS install and on the wheels-only setup alike. Each process gets its own
+process group and log file and is stopped with SIGTERM (Fast DDS cleans up /dev/shm then).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+def executable_path(package: str, executable: str) -> Path:
+    from ament_index_python.packages import get_package_prefix
+
+    path = Path(get_package_prefix(package)) / "lib" / package / executable
+    if not path.exists():
+        raise FileNotFoundError(f"no executable '{executable}' in package '{package}' ({path})")
+    return path
+
+
+def ros_args(params: dict | None = None, remaps: dict | None = None) -> list[str]:
+    args = ["--ros-args"]
+    for name, value in (params or {}).items():
+        if isinstance(value, bool):
+            value = "true" if value else "false"
+        args += ["-p", f"{name}:={value}"]
+    for src, dst in (remaps or {}).items():
+        args += ["-r", f"{src}:={dst}"]
+    return args
+
+
+@dataclass
+class ManagedProcess:
+    name: str
+    command: list[str]
+    log_path: Path
+    process: subprocess.Popen | None = None
+    restarts: int = 0
+    _log: object = field(default=None, repr=False)
+
+    def start(self) -> "ManagedProcess":
+        self._log = open(self.log_path, "a")
+        self.process = subprocess.Popen(self.command, stdout=self._log, stderr=subprocess.STDOUT,
+                                        start_new_session=True, env=os.environ.copy())
+        return self
+
+    def alive(self) -> bool:
+        return self.process is not None and self.process.poll() is None
+
+    def stop(self, timeout: float = 10.0) -> None:
+        if self.process is None:
+            return
+        if self.process.poll() is None:
+            try:
+                os.killpg(self.process.pid, signal.SIGTERM)
+                self.process.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.process.pid, signal.SIGKILL)
+                self.process.wait()
+            except ProcessLookupError:
+                pass
+        if self._log:
+            self._log.close()
+            self._log = None
+
+    def restart(self) -> None:
+        self.stop()
+        self.restarts += 1
+        self.start()
+
+    def tail(self, lines: int = 20) -> str:
+        try:
+            return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
+        except OSError:
+            return ""
+
+
+class Stack:
+    """A set of managed processes, stopped together (use as a context manager)."""
+
+    def __init__(self, log_dir: Path):
+        self.log_dir = Path(log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.processes: dict[str, ManagedProcess] = {}
+
+    def start(self, name: str, package: str, executable: str, params=None, remaps=None,
+              extra_args=()) -> ManagedProcess:
+        command = [str(executable_path(package, executable)), *extra_args,
+                   *ros_args(params, remaps)]
+        process = ManagedProcess(name, command, self.log_dir / f"{name}.log").start()
+        self.processes[name] = process
+        return process
+
+    def check(self) -> None:
+        for process in self.processes.values():
+            if not process.alive():
+                raise RuntimeError(f"process '{process.name}' exited "
+                                   f"(code {process.process.returncode}); last lines of "
+                                   f"{process.log_path}:\n{process.tail()}")
+
+    def stop(self) -> None:
+        for process in reversed(list(self.processes.values())):
+            process.stop()
+
+    def __enter__(self) -> "Stack":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def wait_for(predicate, timeout: float, interval: float = 0.05) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(interval)
+    return predicate()
