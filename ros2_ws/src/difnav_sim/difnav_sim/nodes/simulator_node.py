@@ -101,7 +101,7 @@ class SimulatorNode(Node):
         return info
 
     def finish(self, end_reason: str):
-        metrics = self.env.result(end_reason)
+        metrics = self.env.end(end_reason) if not self.env.done else self.env.result(end_reason)
         self.running = False
         self.result_pub.publish(self.result_message(metrics, end_reason))
         self.get_logger().info(
@@ -152,7 +152,6 @@ class SimulatorNode(Node):
 
     def on_stop(self, msg: StopDecision):
         if msg.stop and self.running:
-            self.env.stop()
             self.finish("stop")
 
     # ----------------------------------------------------------------------------- services
