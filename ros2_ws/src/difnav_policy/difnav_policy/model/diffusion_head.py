@@ -57,7 +57,7 @@ class DiffusionHead(nn.Module):
         self.sampler = make_scheduler(scheduler, num_train_timesteps)
         self.num_train_timesteps = num_train_timesteps
         self.num_inference_steps = num_inference_steps
-        self._fast_net = None
+        self.__dict__["_fast_net"] = None
 
     @classmethod
     def from_config(cls, config: DifNavConfig) -> "DiffusionHead":
@@ -87,8 +87,9 @@ class DiffusionHead(nn.Module):
         return F.mse_loss(pred, noise)
 
     def set_fast_network(self, net) -> None:
-        """A traced, frozen copy of noise_pred_net for inference (None: use the module)."""
-        self._fast_net = net
+        """A traced, frozen copy of noise_pred_net for inference (None: use the module). Kept out
+        of the module tree so it never enters state_dict or the optimiser."""
+        self.__dict__["_fast_net"] = net
 
     @torch.no_grad()
     def sample(self, cond: torch.Tensor, num_samples: int, generator: torch.Generator | None = None) -> torch.Tensor:

@@ -26,6 +26,10 @@ from .encoders import (
 from .regression_head import RegressionHead
 from .state_encoder import StateEncoder
 
+# Frozen encoders are shared by every policy in the process with the same settings: they never
+# change, and loading MiniLM takes seconds.
+_FROZEN_CACHE: dict[tuple, nn.Module] = {}
+
 
 @dataclass
 class ActOutput:
@@ -68,14 +72,21 @@ class DifNavPolicy(nn.Module):
     def _frozen_encoder(self, name: str) -> nn.Module:
         enc = self._frozen.get(name)
         if enc is None:
+            c = self.config
             if name == "rgb":
-                enc = build_rgb_encoder(self.config)
+                key = ("rgb", c.rgb_encoder, c.rgb_input_size, c.rgb_normalisation, c.clip_model_name, c.clip_weights)
+                build = lambda: build_rgb_encoder(c)  # noqa: E731
             elif name == "depth":
-                enc = ResNet50DepthEncoder(self.config.depth_weights, self.config.depth_input_size)
+                key = ("depth", c.depth_weights, c.depth_input_size)
+                build = lambda: ResNet50DepthEncoder(c.depth_weights, c.depth_input_size)  # noqa: E731
             elif name == "text":
-                enc = MiniLMInstructionEncoder(self.config.max_instruction_tokens)
+                key = ("text", c.max_instruction_tokens)
+                build = lambda: MiniLMInstructionEncoder(c.max_instruction_tokens)  # noqa: E731
             else:
                 raise KeyError(name)
+            enc = _FROZEN_CACHE.get(key)
+            if enc is None:
+                enc = _FROZEN_CACHE[key] = build()
             self._frozen[name] = enc
         if "action_min" in self._buffers:
             enc.to(self.device)
@@ -186,10 +197,14 @@ class DifNavPolicy(nn.Module):
         return super().train(mode)
 
     def optimize_for_inference(self, example_batch_size: int = 8) -> None:
-        """Trace and freeze the U-Net for sampling (about 2x faster on CPU). Undone by train()."""
+        """Trace and freeze the U-Net for sampling (about 2x faster on CPU; undone by train())
+        and the EfficientNet encoder (frozen, so for good)."""
+        self.eval()
+        rgb = self._frozen_encoder("rgb")
+        if isinstance(rgb, EfficientNetLite0Encoder):
+            rgb.enable_jit(True)
         if not isinstance(self.action_head, DiffusionHead):
             return
-        self.eval()
         net = self.action_head.noise_pred_net
         x = torch.zeros(example_batch_size, self.config.horizon, 2, device=self.device)
         t = torch.zeros(example_batch_size, dtype=torch.long, device=self.device)

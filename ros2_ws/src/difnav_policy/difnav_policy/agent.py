@@ -1,0 +1,150 @@
+"""NavigatorAgent: the per-episode decision maker that the ROS navigator node wraps.
+
+decide() validates one panorama against the checkpoint's config, encodes it with the frozen
+encoders, builds the policy batch from the history buffer, samples waypoints, converts the
+executed one from the agent frame to the world frame with the pose, and records this decision
+point into the history.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .history import HistoryBuffer, build_policy_batch
+from .model.policy import DifNavPolicy
+
+log = logging.getLogger(__name__)
+
+
+class InvalidObservationError(ValueError):
+    """An observation does not match what the checkpoint expects."""
+
+
+@dataclass
+class Decision:
+    waypoint_world: np.ndarray  # [3] x, y, z in the world frame (z = floor height of the pose)
+    samples_world: np.ndarray  # [N, 3] every sampled waypoint in the world frame
+    stop: bool
+    predicted_distance: float  # the stop score: normalised distance (or 1 - p(stop))
+    threshold: float  # stop when predicted_distance < threshold
+    latency_s: float
+    waypoint_agent: np.ndarray  # [horizon, 2] executed action in the agent frame, metres
+    predicted_distance_m: float  # metres (NaN for the classification stop modes)
+
+
+def agent_to_world(offsets: np.ndarray, pose) -> np.ndarray:
+    """(dx forward, dy left) [..., 2] in the agent frame -> world (x, y, z) [..., 3]."""
+    x, y, z, yaw = (float(v) for v in pose)
+    c, s = math.cos(yaw), math.sin(yaw)
+    dx, dy = offsets[..., 0], offsets[..., 1]
+    out = np.empty(offsets.shape[:-1] + (3,), dtype=np.float64)
+    out[..., 0] = x + c * dx - s * dy
+    out[..., 1] = y + s * dx + c * dy
+    out[..., 2] = z
+    return out
+
+
+class NavigatorAgent:
+    def __init__(self, policy: DifNavPolicy, device: str = "cpu", num_samples: int = 8, seed: int | None = None,
+                 optimize: bool = True):
+        """optimize: trace the U-Net and EfficientNet for speed (a few seconds at the first decision)."""
+        if num_samples < 1:
+            raise ValueError(f"num_samples must be >= 1, got {num_samples}")
+        self.policy = policy.to(device).eval()
+        if optimize:
+            self.policy.optimize_for_inference(num_samples)
+        self.config = policy.config
+        self.device = torch.device(device)
+        self.num_samples = int(num_samples)
+        self.generator = torch.Generator(device="cpu")
+        if seed is not None:
+            self.generator.manual_seed(int(seed))
+        else:
+            self.generator.seed()
+        self.history = HistoryBuffer(self.config.history_len, self.config.history_form, self.config.sparse_stride)
+        self.instruction: str | None = None
+        self._instr = None
+        self.step = 0
+        self.path_distance = 0.0
+        self._last_position: np.ndarray | None = None
+        self.invalid_depth_count = 0
+
+    def reset(self, instruction: str) -> None:
+        if not isinstance(instruction, str) or not instruction.strip():
+            raise ValueError("instruction must be a non-empty string")
+        self.instruction = instruction
+        enc = self.policy.encode_instruction_frozen([instruction])
+        self._instr = {"tokens": enc["tokens"][0], "mask": enc["mask"][0]}
+        self.history.reset()
+        self.step = 0
+        self.path_distance = 0.0
+        self._last_position = None
+        self.invalid_depth_count = 0
+
+    def _validate(self, rgb, depth, headings, pose):
+        cfg = self.config
+        rgb = np.asarray(rgb)
+        depth = np.asarray(depth)
+        headings = np.asarray(headings, dtype=np.float64).reshape(-1)
+        pose = np.asarray(pose, dtype=np.float64).reshape(-1)
+        v = cfg.num_views
+        if rgb.dtype != np.uint8:
+            raise InvalidObservationError(f"rgb must be uint8, got {rgb.dtype}")
+        if rgb.ndim != 4 or rgb.shape[0] != v or rgb.shape[3] != 3:
+            raise InvalidObservationError(f"rgb must be [{v}, H, W, 3] (the checkpoint's {v} views), got {rgb.shape}")
+        if tuple(rgb.shape[1:3]) != tuple(cfg.rgb_hw):
+            raise InvalidObservationError(f"rgb resolution {rgb.shape[1:3]} differs from the checkpoint's {tuple(cfg.rgb_hw)}")
+        if not np.issubdtype(depth.dtype, np.floating):
+            raise InvalidObservationError(f"depth must be float metres, got {depth.dtype}")
+        if depth.ndim != 3 or depth.shape[0] != v:
+            raise InvalidObservationError(f"depth must be [{v}, H, W], got {depth.shape}")
+        if tuple(depth.shape[1:3]) != tuple(cfg.depth_hw):
+            raise InvalidObservationError(f"depth resolution {depth.shape[1:3]} differs from the checkpoint's {tuple(cfg.depth_hw)}")
+        if headings.shape != (v,) or not np.all(np.isfinite(headings)):
+            raise InvalidObservationError(f"headings must be {v} finite angles, got {headings}")
+        if pose.shape != (4,) or not np.all(np.isfinite(pose)):
+            raise InvalidObservationError(f"pose must be finite (x, y, z, yaw), got {pose}")
+        bad = ~np.isfinite(depth)
+        if bad.any():
+            self.invalid_depth_count += 1
+            log.warning("depth has %d NaN/inf pixels; replaced by max depth %.1f m (%d panoramas so far)",
+                        int(bad.sum()), cfg.max_depth, self.invalid_depth_count)
+            depth = np.where(bad, cfg.max_depth, depth)
+        return rgb, depth.astype(np.float32), headings, pose
+
+    def decide(self, rgb, depth, headings, pose) -> Decision:
+        if self._instr is None:
+            raise RuntimeError("call reset(instruction) before decide()")
+        t0 = time.perf_counter()
+        rgb, depth, headings, pose = self._validate(rgb, depth, headings, pose)
+        if self._last_position is not None:
+            self.path_distance += float(np.linalg.norm(pose[:3] - self._last_position))
+        self._last_position = pose[:3].copy()
+        feats = self.policy.encode_panorama_frozen(
+            torch.from_numpy(np.ascontiguousarray(rgb))[None], torch.from_numpy(depth)[None]
+        )
+        batch = build_policy_batch(
+            feats, self.history.select(), headings, self._instr, pose, self.path_distance, self.step,
+            self.config.effective_history_len,
+        )
+        out = self.policy.act(batch, num_samples=self.num_samples, generator=self.generator)
+        self.history.push({k: v[0] for k, v in feats.items()}, pose, self.path_distance, self.step)
+        self.step += 1
+        chosen = out.chosen[0].cpu().numpy().astype(np.float64)
+        first = out.samples[0, :, 0].cpu().numpy().astype(np.float64)
+        return Decision(
+            waypoint_world=agent_to_world(chosen[0], pose),
+            samples_world=agent_to_world(first, pose),
+            stop=bool(out.stop[0]),
+            predicted_distance=float(out.stop_score[0]),
+            threshold=float(out.threshold),
+            latency_s=time.perf_counter() - t0,
+            waypoint_agent=chosen,
+            predicted_distance_m=float(out.predicted_distance[0]),
+        )
