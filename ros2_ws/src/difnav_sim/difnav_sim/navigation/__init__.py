@@ -1,0 +1,1 @@
+"""Navigability, geodesics, motion with sliding collisions and the geodesic oracle."""
