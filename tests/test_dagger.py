@@ -1,0 +1,96 @@
+"""DAgger through the real graph: expert demonstrations (alpha 1), policy rollouts with expert
+labels (alpha 0), bags that train, and bags that survive a kill -9 of the recorder."""
+
+import os
+import signal
+import time
+
+import pytest
+
+from difnav_policy.dagger.rounds import collect
+from difnav_policy.data.bags import list_episode_bags, read_episode_bag
+from difnav_policy.evaluation.evaluate import select_episodes
+from difnav_policy.evaluation.runner import EpisodeRunner
+from difnav_policy.evaluation.stack import Stack, wait_for
+
+OBSERVATION = {"num_views": 12, "height": 32, "width": 32, "max_depth": 10.0, "oracle_radius": 0.5}
+
+
+def train_ids(dataset, n):
+    _, episodes = select_episodes(dataset, "train", None, n)
+    return [e.episode_id for e in episodes]
+
+
+def test_alpha_one_records_expert_demonstrations_that_succeed(tiny_dataset, tmp_path):
+    runs, failures, _ = collect(tiny_dataset, "train", train_ids(tiny_dataset, 2), tmp_path / "bags",
+                                1.0, None, tmp_path, observation=OBSERVATION, max_steps=60)
+    assert not failures and len(runs) == 2
+    assert all(run.result["success"] for run in runs), [r.result for r in runs]
+    bags = list_episode_bags(tmp_path / "bags")
+    assert len(bags) == 2
+    for bag in bags:
+        record = read_episode_bag(bag)
+        assert record.complete and record.result is not None and record.instruction
+        assert record.decisions and all(d.label_valid and d.expert_executed for d in record.decisions)
+        assert record.decisions[-1].executed_stop
+        assert record.decisions[0].rgb.shape == (12, 32, 32, 3)
+
+
+def test_alpha_zero_runs_the_policy_with_expert_labels(tiny_dataset, tiny_checkpoint, tmp_path):
+    runs, failures, _ = collect(tiny_dataset, "train", train_ids(tiny_dataset, 1), tmp_path / "bags",
+                                0.0, tiny_checkpoint, tmp_path, observation=OBSERVATION, max_steps=4)
+    assert not failures and len(runs) == 1
+    record = read_episode_bag(list_episode_bags(tmp_path / "bags")[0])
+    assert record.decisions
+    assert not any(d.expert_executed for d in record.decisions)
+    assert all(d.label_valid for d in record.decisions)
+    # The policy's proposal is what was executed.
+    for d in record.decisions:
+        if not d.executed_stop:
+            assert (d.executed_waypoint == d.policy_waypoint).all()
+
+
+def test_kill_9_of_the_recorder_leaves_earlier_bags_readable(tiny_dataset, tmp_path):
+    ids = train_ids(tiny_dataset, 2)
+    bag_dir = tmp_path / "bags"
+    with Stack(tmp_path / "logs") as stack:
+        stack.start("simulator", "difnav_sim", "simulator", params={
+            "dataset": str(tiny_dataset), "split": "train", "auto_start": False, "width": 32,
+            "height": 32, "max_steps": 60})
+        expert = stack.start("dagger_expert", "difnav_policy", "dagger_expert", params={
+            "alpha": 1.0, "expert_only": True, "bag_dir": str(bag_dir)})
+        runner = EpisodeRunner("kill_test_runner")
+        try:
+            runner.wait_ready(120, liveness=stack.check)
+            runner.run(ids[0], "train", timeout=300, liveness=stack.check)
+            assert wait_for(lambda: len(list_episode_bags(bag_dir)) == 1, 30)
+            # Start the second episode and kill the recorder while it records.
+            request = runner.StartEpisode.Request(episode_id=ids[1], split="train")
+            future = runner.start_client.call_async(request)
+            runner.spin_until(future.done, 60)
+            runner.instruction_pub.publish(runner.String(data=future.result().episode.instruction))
+            runner.spin_until(lambda: False, 1.5)
+            os.killpg(expert.process.pid, signal.SIGKILL)
+            expert.process.wait()
+        finally:
+            runner.close()
+    bags = list_episode_bags(bag_dir)
+    assert len(bags) == 1, "the killed episode's bag must be skipped"
+    record = read_episode_bag(bags[0])
+    assert record.complete and record.result["success"]
+    partial = [p for p in bag_dir.iterdir() if p.name.endswith(".partial")]
+    assert partial, "the interrupted bag is left clearly marked as partial"
+
+
+def test_bags_round_trip_into_the_training_dataset(tiny_dataset, tmp_path):
+    from difnav_policy.data.samples import build_samples
+    from difnav_policy.model import DifNavConfig
+
+    collect(tiny_dataset, "train", train_ids(tiny_dataset, 1), tmp_path / "bags", 1.0, None,
+            tmp_path, observation=OBSERVATION, max_steps=60)
+    record = read_episode_bag(list_episode_bags(tmp_path / "bags")[0])
+    samples = build_samples([record], DifNavConfig.preset("cpu", rgb_hw=(32, 32), depth_hw=(32, 32)))
+    assert len(samples) == len(record.decisions)
+    # Every target is an expert waypoint at most the oracle radius away, in the agent frame.
+    for sample in samples:
+        assert (sample.action ** 2).sum(-1).max() ** 0.5 <= 0.5 + 1e-3
