@@ -31,7 +31,7 @@ from .instructions import InstructionGenerator
 GENERATOR_VERSION = "1"
 SPLITS = ("train", "val_seen", "val_unseen")
 MANIFEST = "dataset.json"
-DEFAULT_CONFIG = dict(scenes_per_category=2, unseen_scenes_per_category=1, episodes_per_scene=4,
+DEFAULT_CONFIG = dict(categories=["open_area", "narrow_space", "stairs"], scenes_per_category=2, unseen_scenes_per_category=1, episodes_per_scene=4,
                       val_episodes_per_scene=2, seed=0, min_distance=4.0, max_distance=14.0)
 
 
@@ -53,12 +53,12 @@ def _scene_seed(seed: int, category_index: int, scene_index: int) -> int:
 
 def sample_routes(floor, rng: np.random.Generator, count: int, min_distance: float, max_distance: float,
                   levels: Sequence[float] = (), between_floors: float = 0.0, spacing: float = 0.25,
-                  goal_candidates: int = 64, max_attempts: int | None = None) -> list[Route]:
+                  start_candidates: int = 64, max_attempts: int | None = None) -> list[Route]:
     """Start/goal pairs on the largest component with geodesic distance in [min, max].
 
     With between_floors > 0 (and more than one level) that fraction of routes must change level.
     """
-    from ..navigation.geodesic import GeodesicField, shortest_path
+    from ..navigation.geodesic import field_for, shortest_path
 
     component = floor.largest_component()
     routes: list[Route] = []
@@ -69,20 +69,21 @@ def sample_routes(floor, rng: np.random.Generator, count: int, min_distance: flo
     while len(routes) < count and attempts < max_attempts:
         attempts += 1
         want_climb = multi_level and len(routes) < math.ceil(between_floors * count)
-        start = np.asarray(floor.sample_point(rng, component), dtype=np.float64)
-        field = GeodesicField(floor, start)
-        goals = np.array([floor.sample_point(rng, component) for _ in range(goal_candidates)], dtype=np.float64)
-        distances = np.asarray(field.distance(goals), dtype=np.float64).reshape(-1)
+        # one geodesic field per goal serves all start candidates and then the path itself
+        goal = np.asarray(floor.sample_point(rng, component), dtype=np.float64)
+        field = field_for(floor, goal)
+        starts = np.array([floor.sample_point(rng, component) for _ in range(start_candidates)], dtype=np.float64)
+        distances = np.asarray(field.distance(starts), dtype=np.float64).reshape(-1)
         ok = np.isfinite(distances) & (distances >= min_distance) & (distances <= max_distance)
         if want_climb:
-            ok &= np.abs(goals[:, 2] - start[2]) > 0.5 * float(np.min(np.diff(level_heights)))
+            ok &= np.abs(starts[:, 2] - goal[2]) > 0.5 * float(np.min(np.diff(level_heights)))
         if not np.any(ok):
             continue
         k = int(rng.choice(np.flatnonzero(ok)))
-        path = np.asarray(shortest_path(floor, start, goals[k], spacing=spacing), dtype=np.float64)
+        path = np.asarray(shortest_path(floor, starts[k], goal, spacing=spacing), dtype=np.float64)
         if len(path) < 2:
             continue
-        routes.append(Route(start, goals[k], float(distances[k]), path))
+        routes.append(Route(path[0], path[-1], float(distances[k]), path))
     return routes
 
 
