@@ -146,3 +146,27 @@ def test_bad_inputs_raise(room):
         renderer.render((0, 0, 0))
     with pytest.raises(ValueError):
         renderer.render((0, 0, float("nan"), 0))
+
+
+def test_frames_do_not_share_buffers(room):
+    renderer = PanoramaRenderer(room, width=16, height=16)
+    first = renderer.render((0.0, 0.0, 0.0, 0.0))
+    depth, rgb = first.depth.copy(), first.rgb.copy()
+    second = renderer.render((1.0, 1.0, 0.0, 1.0))
+    np.testing.assert_array_equal(first.depth, depth)
+    np.testing.assert_array_equal(first.rgb, rgb)
+    assert not np.shares_memory(first.depth, second.depth)
+
+
+def test_panorama_strip_writes_rgb_and_depth_rows(room, tmp_path):
+    from PIL import Image
+
+    from difnav_sim.visualization import panorama_strip
+
+    frame = PanoramaRenderer(room, width=32, height=32).render((0.0, 2.0, 0.0, 0.0))
+    out = panorama_strip(frame, tmp_path / "strip.png")
+    image = np.asarray(Image.open(out).convert("RGB")).astype(int)
+    assert image.shape[1] > 3 * image.shape[0]
+    assert ((image[..., 0] > 2 * image[..., 1] + 10) & (image[..., 0] > 150)).sum() > 100  # the red wall
+    with pytest.raises(ValueError):
+        panorama_strip(PanoramaFrame(frame.rgb[0], frame.depth, frame.headings, frame.hfov, 10.0), tmp_path / "x.png")

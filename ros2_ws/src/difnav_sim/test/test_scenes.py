@@ -346,3 +346,24 @@ def test_annotation_dataclasses_round_trip():
     assert b.room_at([2.0, 1.0, 0.0]).type == "kitchen"
     assert b.room_at([2.0, 1.0, 3.0]) is None
     assert b.rooms[0].area == pytest.approx(12.0)
+
+
+def test_plot_topdown_draws_levels_and_paths(tmp_path):
+    from difnav_sim.visualization import plot_topdown
+
+    scene = generate_scene("stairs", 1)
+    stairs = scene.annotations.stairs[0]
+    path = np.array([[stairs.bottom[0] + 1.0, stairs.bottom[1], 0.0], stairs.bottom, stairs.top,
+                     [stairs.top[0] - 1.0, stairs.top[1], stairs.top[2]]])
+    out = plot_topdown(scene, tmp_path / "map.png", trajectory=path, reference_path=path[::-1],
+                       samples=path[:, :2], title="stairs")
+    image = np.asarray(Image.open(out).convert("RGB")).astype(int)
+    assert image.shape[1] > image.shape[0]  # one panel per level, side by side
+    red = (np.abs(image - [214, 39, 40]).sum(axis=2) < 30).sum()  # the trajectory colour
+    assert red > 50
+    mesh_only = Scene("bare", scene.mesh, None)
+    assert plot_topdown(mesh_only, tmp_path / "bare.png", path=path).is_file()
+    with pytest.raises(ValueError):
+        plot_topdown(scene, tmp_path / "x.png", trajectory=np.zeros((3, 1)))
+    with pytest.raises(ValueError):
+        plot_topdown(scene, tmp_path / "x.png", trajectory=path, path=path)

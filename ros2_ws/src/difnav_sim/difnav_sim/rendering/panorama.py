@@ -92,10 +92,7 @@ class PanoramaRenderer:
         self._directions = view_directions(self.width, self.height, self.num_views, self.hfov)
         self._inverse_norm = (1.0 / np.linalg.norm(self._directions, axis=1)).astype(np.float32)
         self._directions = self._directions.astype(np.float32)
-        n = len(self._directions)
-        self._origins = np.empty((n, 3), dtype=np.float32)
-        self._world = np.empty((n, 3), dtype=np.float32)
-        self._far = np.full(n, self.max_depth, dtype=np.float32)
+        self._world = np.empty((len(self._directions), 3), dtype=np.float32)
 
     @property
     def shape(self) -> tuple:
@@ -116,9 +113,11 @@ class PanoramaRenderer:
         np.multiply(d0[:, 0], s, out=world[:, 1])
         world[:, 1] += c * d0[:, 1]
         world[:, 2] = d0[:, 2]
-        self._origins[:] = (x, y, z + self.camera_height)
-        self._far.fill(self.max_depth)
-        hit = self._scene.run(self._origins, world, dists=self._far, output=1)
+        # every ray starts at the camera: a zero-stride view instead of an [N, 3] copy
+        origins = np.broadcast_to(np.array([x, y, z + self.camera_height], dtype=np.float32), world.shape)
+        # embree writes the hit distances into this array: a new one per frame, owned by the frame
+        far = np.full(len(world), self.max_depth, dtype=np.float32)
+        hit = self._scene.run(origins, world, dists=far, output=1)
         prim = hit["primID"]
         depth = hit["tfar"]
         # rays that miss keep tfar = max_depth; clamp guards against tfar returned as inf
