@@ -253,7 +253,7 @@ def panorama_to_numpy(msg: Any) -> PanoramaArrays:
                              f"expected {shape} like view 0")
     return PanoramaArrays(
         rgb=np.stack(rgb), depth=np.stack(depth),
-        headings=np.asarray(msg.headings, dtype=np.float32),
+        headings=np.array(msg.headings, dtype=np.float32),
         hfov=float(msg.hfov), max_depth=float(msg.max_depth), stamp_ns=stamp_to_ns(msg.header.stamp),
     )
 
@@ -523,7 +523,7 @@ def read_episode_bag(path: str | os.PathLike, images: bool = True) -> EpisodeRec
             if panorama is None:
                 try:
                     panorama = panorama_to_numpy(panorama_raw[1]) if images else PanoramaArrays(
-                        None, None, np.asarray(panorama_raw[1].headings, dtype=np.float32),
+                        None, None, np.array(panorama_raw[1].headings, dtype=np.float32),
                         float(panorama_raw[1].hfov), float(panorama_raw[1].max_depth))
                 except ValueError as err:
                     raise BagError(f"{path}: panorama at {panorama_raw[0]}: {err}") from err

@@ -1,0 +1,346 @@
+"""Train the DifNav policy from episode bags: `ros2 run difnav_policy train --bags DIR --out CKPT.pt`.
+
+Pipeline: episode bags (mcap or sqlite3) -> records -> labelled samples -> frozen features, cached
+on disk per bag -> AdamW with a cosine schedule and warmup, an EMA of the trainable weights
+(diffusers EMAModel, power 0.75 as NoMaD) -> checkpoint with the EMA weights. The checkpoint's
+`extra["train_state"]` keeps the raw weights, optimizer, scheduler, EMA and step for --resume.
+Runs under torchrun: with WORLD_SIZE > 1 every rank trains its DistributedSampler share and only
+rank 0 writes checkpoints and logs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+from ..checkpoint import load_checkpoint, save_checkpoint
+from ..data.bags import list_episode_bags, read_episode_bag
+from ..data.features import EpisodeFeatures, FeatureCache, PolicySampleDataset
+from ..data.records import EpisodeRecord
+from ..data.samples import TrainingSample, build_samples
+from ..model.config import DifNavConfig
+from ..model.policy import DifNavPolicy
+
+log = logging.getLogger(__name__)
+
+EMA_POWER = 0.75
+
+
+# ----------------------------------------------------------------------------------------------
+# Data
+
+
+@dataclass
+class TrainingData:
+    bags: list[Path]
+    records: list[EpisodeRecord]
+    features: list[EpisodeFeatures]
+    samples: list[TrainingSample]
+    dataset: PolicySampleDataset
+
+
+def load_training_data(policy: DifNavPolicy, bag_dirs: Sequence[str | os.PathLike],
+                       cache_dir: str | os.PathLike | None = None,
+                       spacing: float | None = None) -> TrainingData:
+    """Read every complete episode bag under bag_dirs, build samples and their frozen features
+    (from the cache when present). Episodes without a labelled decision are left out."""
+    cfg = policy.config
+    cache = FeatureCache(policy, cache_dir)
+    bags, records, features, samples = [], [], [], []
+    for bag in list_episode_bags(bag_dirs):
+        feats = cache.load(bag)
+        record = read_episode_bag(bag, images=feats is None)
+        if not record.decisions:
+            log.warning("bag %s has no decisions; skipped", bag)
+            continue
+        index = len(records)
+        episode_samples = [replace(s, episode=index)
+                           for s in build_samples([record], cfg, spacing=spacing)]
+        if not episode_samples:
+            log.warning("bag %s has no decision with a valid expert label; skipped", bag)
+            continue
+        if feats is None:
+            feats = cache.compute_and_store(bag, record)
+        cache.check(bag, feats, record)
+        for d in record.decisions:  # the features replace the images from here on
+            d.rgb = d.depth = None
+        samples.extend(episode_samples)
+        bags.append(bag)
+        records.append(record)
+        features.append(feats)
+    if not samples:
+        raise ValueError(f"no training samples in {list(map(str, bag_dirs))}: no complete episode "
+                         "bag with a labelled decision")
+    log.info("%d samples from %d bags (feature cache %s: %d hits, %d computed)", len(samples),
+             len(bags), cache.cache_dir, cache.hits, cache.misses)
+    dataset = PolicySampleDataset(records, features, samples, cfg.effective_history_len)
+    return TrainingData(bags, records, features, samples, dataset)
+
+
+# ----------------------------------------------------------------------------------------------
+# Training
+
+
+class _LossModule(nn.Module):
+    """forward() = policy.compute_loss, so DistributedDataParallel sees the loss computation."""
+
+    def __init__(self, policy: DifNavPolicy):
+        super().__init__()
+        self.policy = policy
+
+    def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        return self.policy.compute_loss(batch)
+
+
+def load_config(spec: str | os.PathLike | DifNavConfig) -> DifNavConfig:
+    """A preset name ('cpu', 'paper'), a JSON file of DifNavConfig fields, or a config."""
+    if isinstance(spec, DifNavConfig):
+        return spec
+    if str(spec) in ("cpu", "paper"):
+        return DifNavConfig.preset(str(spec))
+    path = Path(spec)
+    if not path.is_file():
+        raise ValueError(f"--config {spec!r}: neither a preset ('cpu', 'paper') nor a JSON file")
+    return DifNavConfig.from_dict(json.loads(path.read_text()))
+
+
+def _distributed() -> tuple[int, int, int]:
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world > 1 and not torch.distributed.is_initialized():
+        backend = "nccl" if torch.cuda.is_available() else "gloo"
+        torch.distributed.init_process_group(backend)
+    rank = torch.distributed.get_rank() if world > 1 else 0
+    local = int(os.environ.get("LOCAL_RANK", "0"))
+    return world, rank, local
+
+
+def _to_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
+    return {k: v.to(device, non_blocking=True) for k, v in batch.items()}
+
+
+def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[str | os.PathLike],
+          out: str | os.PathLike, *, init: str | os.PathLike | None = None, resume: bool = False,
+          epochs: int | None = None, steps: int | None = None, batch_size: int = 32,
+          lr: float = 1e-4, weight_decay: float = 1e-6, warmup_steps: int | None = None,
+          device: str | None = None, seed: int = 0, cache_dir: str | os.PathLike | None = None,
+          checkpoint_every: int = 1000, log_every: int = 10, spacing: float | None = None,
+          num_workers: int = 0, progress: bool = True, log_path: str | os.PathLike | None = None,
+          num_threads: int | None = None) -> Path:
+    """Train and write the EMA checkpoint to `out`; returns `out`.
+
+    config: preset/JSON/config for a fresh policy (ignored with init or resume: the checkpoint's
+    config is used). init: fine-tune from this checkpoint, keeping its action stats. resume:
+    continue from `out` (weights, optimizer, scheduler, EMA, step) to the requested total
+    epochs/steps. Exactly one of epochs or steps. num_threads: torch CPU threads (1 is much
+    faster than several on a machine whose cores are busy with other work).
+    """
+    from diffusers.optimization import get_cosine_schedule_with_warmup
+    from diffusers.training_utils import EMAModel
+    from tqdm import tqdm
+
+    if (epochs is None) == (steps is None):
+        raise ValueError("give exactly one of epochs or steps")
+    if (epochs is not None and epochs < 1) or (steps is not None and steps < 1):
+        raise ValueError(f"epochs/steps must be >= 1, got {epochs}/{steps}")
+    if batch_size < 1:
+        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+    out = Path(out)
+    log_path = Path(log_path) if log_path else out.with_name(out.stem + ".log.json")
+    world, rank, local_rank = _distributed()
+    if device is None:
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+    if device.startswith("cuda") and world > 1:
+        device = f"cuda:{local_rank}"
+    dev = torch.device(device)
+    if dev.type == "cuda":
+        torch.cuda.set_device(dev)
+    if num_threads is not None:
+        torch.set_num_threads(int(num_threads))
+    torch.manual_seed(seed + rank)
+    np.random.seed(seed + rank)
+
+    resume_state = None
+    if resume and out.exists():
+        policy, extra = load_checkpoint(out)
+        resume_state = (extra or {}).get("train_state")
+        if resume_state is None:
+            raise ValueError(f"--resume: {out} holds no train_state (not written by train)")
+        policy.load_state_dict(resume_state["model"])
+    elif init is not None:
+        policy, _ = load_checkpoint(init)
+    else:
+        policy = DifNavPolicy(load_config(config if config is not None else "cpu"))
+    policy.to(dev)
+
+    # Rank 0 fills the feature cache first; the others then read it instead of re-encoding.
+    if world > 1 and rank != 0:
+        torch.distributed.barrier()
+    data = load_training_data(policy, bag_dirs, cache_dir, spacing)
+    if world > 1 and rank == 0:
+        torch.distributed.barrier()
+
+    if resume_state is None and init is None:
+        actions = torch.from_numpy(np.stack([s.action for s in data.samples]))
+        policy.fit_action_stats(actions)
+
+    dataset = data.dataset
+    if world > 1:
+        sampler = torch.utils.data.DistributedSampler(dataset, world, rank, shuffle=True, seed=seed)
+    else:
+        sampler = torch.utils.data.RandomSampler(
+            dataset, generator=torch.Generator().manual_seed(seed))
+    loader = torch.utils.data.DataLoader(dataset, batch_size=batch_size, sampler=sampler,
+                                         collate_fn=dataset.collate, num_workers=num_workers,
+                                         drop_last=len(dataset) >= batch_size * world,
+                                         pin_memory=dev.type == "cuda")
+    steps_per_epoch = max(1, len(loader))
+    total_steps = steps if steps is not None else epochs * steps_per_epoch
+    if warmup_steps is None:
+        warmup_steps = min(500, total_steps // 10)
+
+    trainable = [p for p in policy.parameters() if p.requires_grad]
+    optimizer = torch.optim.AdamW(trainable, lr=lr, weight_decay=weight_decay)
+    scheduler = get_cosine_schedule_with_warmup(optimizer, warmup_steps, total_steps)
+    ema = EMAModel(trainable, power=EMA_POWER, use_ema_warmup=True)
+    step = 0
+    history: list[dict] = []
+    if resume_state is not None:
+        optimizer.load_state_dict(resume_state["optimizer"])
+        scheduler.load_state_dict(resume_state["scheduler"])
+        ema.load_state_dict(resume_state["ema"])
+        step = int(resume_state["step"])
+        history = list(resume_state.get("history", []))
+        if resume_state.get("total_steps") != total_steps:
+            # A longer run than first planned: the cosine schedule stretches to the new total.
+            scheduler = get_cosine_schedule_with_warmup(optimizer, warmup_steps, total_steps,
+                                                        last_epoch=step - 1)
+    ema.to(dev)
+
+    model: nn.Module = _LossModule(policy)
+    if world > 1:
+        model = nn.parallel.DistributedDataParallel(
+            model, device_ids=[dev.index] if dev.type == "cuda" else None,
+            find_unused_parameters=True)
+
+    def checkpoint() -> None:
+        if rank != 0:
+            return
+        train_state = {
+            "model": {k: v.detach().cpu() for k, v in policy.state_dict().items()},
+            "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(),
+            "ema": ema.state_dict(), "step": step, "total_steps": total_steps,
+            "history": history,
+        }
+        extra = {"train_state": train_state, "step": step,
+                 "bags": [str(b) for b in data.bags], "num_samples": len(dataset)}
+        ema.store(trainable)
+        ema.copy_to(trainable)
+        try:
+            save_checkpoint(out, policy, extra)  # atomic: written to a .tmp, then renamed
+        finally:
+            ema.restore(trainable)
+
+    start_step = step
+    policy.train()
+    bar = tqdm(total=total_steps, initial=step, disable=not progress or rank != 0,
+               desc="train", dynamic_ncols=True)
+    t0 = time.perf_counter()
+    seen = 0
+    epoch = step // steps_per_epoch
+    while step < total_steps:
+        if world > 1:
+            sampler.set_epoch(epoch)
+        for batch in loader:
+            if step >= total_steps:
+                break
+            losses = model(_to_device(batch, dev))
+            optimizer.zero_grad(set_to_none=True)
+            losses["loss"].backward()
+            optimizer.step()
+            scheduler.step()
+            ema.step(trainable)
+            step += 1
+            seen += batch["action"].shape[0] * world
+            if step % log_every == 0 or step == total_steps or step == start_step + 1:
+                entry = {"step": step, "epoch": epoch, "lr": scheduler.get_last_lr()[0]}
+                entry.update({k: float(v.detach()) for k, v in losses.items()})
+                history.append(entry)
+                bar.set_postfix(loss=f"{entry['loss']:.4f}")
+            bar.update(1)
+            if checkpoint_every and step % checkpoint_every == 0 and step < total_steps:
+                checkpoint()
+        epoch += 1
+    bar.close()
+    elapsed = time.perf_counter() - t0
+    throughput = seen / elapsed if elapsed > 0 and seen else 0.0
+    checkpoint()
+    if rank == 0:
+        summary = {
+            "out": str(out), "config": policy.config.to_dict(), "bags": [str(b) for b in data.bags],
+            "num_samples": len(dataset), "batch_size": batch_size, "world_size": world,
+            "device": str(dev), "steps": step, "steps_this_run": step - start_step,
+            "samples_per_s": throughput, "seconds": elapsed, "losses": history,
+        }
+        tmp = log_path.with_name(log_path.name + ".tmp")
+        tmp.write_text(json.dumps(summary, indent=1))
+        os.replace(tmp, log_path)
+        print(f"trained {step - start_step} steps ({step} total) on {len(dataset)} samples: "
+              f"{throughput:.1f} samples/s on {dev}; checkpoint {out}, log {log_path}", flush=True)
+    if world > 1:
+        torch.distributed.barrier()
+    return out
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="train", description=__doc__.split("\n\n")[0])
+    p.add_argument("--bags", nargs="+", required=True, help="bag directories (searched recursively)")
+    p.add_argument("--out", required=True, help="checkpoint to write (.pt)")
+    p.add_argument("--config", default=None, help="cpu | paper | path.json (default cpu)")
+    p.add_argument("--init", default=None, help="checkpoint to fine-tune (keeps its action stats)")
+    p.add_argument("--resume", action="store_true", help="continue from --out")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--epochs", type=int)
+    g.add_argument("--steps", type=int)
+    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument("--lr", type=float, default=1e-4)
+    p.add_argument("--weight-decay", type=float, default=1e-6)
+    p.add_argument("--warmup-steps", type=int, default=None, help="default min(500, 10%% of steps)")
+    p.add_argument("--device", default=None, help="cpu | cuda (default cuda when available)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--cache-dir", default=None,
+                   help="frozen feature cache (default $DIFNAV_FEATURE_CACHE or ~/.cache/difnav/features)")
+    p.add_argument("--checkpoint-every", type=int, default=1000)
+    p.add_argument("--spacing", type=float, default=None,
+                   help="rescale expert offsets to this length [m] (default: as recorded)")
+    p.add_argument("--num-workers", type=int, default=0, help="DataLoader worker processes")
+    p.add_argument("--num-threads", type=int, default=None, help="torch CPU threads")
+    p.add_argument("--no-progress", action="store_true")
+    return p.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    args = parse_args(argv)
+    if args.config is not None and (args.init or args.resume):
+        log.warning("--config is ignored with --init/--resume: the checkpoint's config is used")
+    train(args.config, args.bags, args.out, init=args.init, resume=args.resume,
+          epochs=args.epochs, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
+          weight_decay=args.weight_decay, warmup_steps=args.warmup_steps, device=args.device,
+          seed=args.seed, cache_dir=args.cache_dir, checkpoint_every=args.checkpoint_every,
+          spacing=args.spacing, num_workers=args.num_workers, progress=not args.no_progress,
+          num_threads=args.num_threads)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
