@@ -10,6 +10,9 @@ from difnav_policy.model import DifNavConfig, DifNavPolicy
 from difnav_policy.model.encoders import EfficientNetLite0Encoder
 from difnav_policy.model.unet import ConditionalUnet1D
 
+# One intra-op thread: on a shared 2-core machine, two OpenMP threads stall on each other.
+torch.set_num_threads(1)
+
 TINY = dict(hidden_size=64, num_heads=4, panorama_layers=1, cross_modal_layers=1, instruction_layers=1,
             down_dims=(32, 64), diffusion_step_embed_dim=32, distance_mlp=(16, 8), regression_hidden=64,
             depth_input_size=16, depth_cnn_channels=(8, 16), dropout=0.0)
