@@ -51,16 +51,45 @@ def _scene_seed(seed: int, category_index: int, scene_index: int) -> int:
     return int(np.random.SeedSequence([seed, category_index, scene_index]).generate_state(1)[0])
 
 
+class _IndoorSampler:
+    """Navigable points inside the annotated rooms (when there are rooms), on one component.
+
+    Without this a flat roof, walkable from the floor grid's point of view, can be the largest
+    component; indoor routes are the ones instructions can describe.
+    """
+
+    def __init__(self, floor, annotations, rng: np.random.Generator, probes: int = 400):
+        self.floor, self.rng = floor, rng
+        self.rooms = annotations if annotations is not None and getattr(annotations, "rooms", None) else None
+        self.component = floor.largest_component()
+        if self.rooms is not None:
+            points = [floor.sample_point(rng) for _ in range(probes)]
+            labels = [floor.component(p) for p in points if self.rooms.room_at(p) is not None]
+            labels = [c for c in labels if c >= 0]
+            if labels:
+                values, counts = np.unique(labels, return_counts=True)
+                self.component = int(values[np.argmax(counts)])
+
+    def sample(self, tries: int = 50) -> np.ndarray | None:
+        for _ in range(tries):
+            p = np.asarray(self.floor.sample_point(self.rng, self.component), dtype=np.float64)
+            if self.rooms is None or self.rooms.room_at(p) is not None:
+                return p
+        return None
+
+
 def sample_routes(floor, rng: np.random.Generator, count: int, min_distance: float, max_distance: float,
                   levels: Sequence[float] = (), between_floors: float = 0.0, spacing: float = 0.25,
-                  start_candidates: int = 64, max_attempts: int | None = None) -> list[Route]:
-    """Start/goal pairs on the largest component with geodesic distance in [min, max].
+                  start_candidates: int = 64, max_attempts: int | None = None,
+                  annotations=None) -> list[Route]:
+    """Start/goal pairs on one component with geodesic distance in [min, max]: the largest
+    component, or with annotations the one holding most of the rooms' floor (points in rooms only).
 
     With between_floors > 0 (and more than one level) that fraction of routes must change level.
     """
     from ..navigation.geodesic import field_for, shortest_path
 
-    component = floor.largest_component()
+    sampler = _IndoorSampler(floor, annotations, rng)
     routes: list[Route] = []
     attempts = 0
     max_attempts = max_attempts or 40 * max(count, 1)
@@ -70,9 +99,12 @@ def sample_routes(floor, rng: np.random.Generator, count: int, min_distance: flo
         attempts += 1
         want_climb = multi_level and len(routes) < math.ceil(between_floors * count)
         # one geodesic field per goal serves all start candidates and then the path itself
-        goal = np.asarray(floor.sample_point(rng, component), dtype=np.float64)
+        goal = sampler.sample()
+        if goal is None:
+            continue
         field = field_for(floor, goal)
-        starts = np.array([floor.sample_point(rng, component) for _ in range(start_candidates)], dtype=np.float64)
+        starts = [sampler.sample() for _ in range(start_candidates)]
+        starts = np.array([p for p in starts if p is not None], dtype=np.float64).reshape(-1, 3)
         distances = np.asarray(field.distance(starts), dtype=np.float64).reshape(-1)
         ok = np.isfinite(distances) & (distances >= min_distance) & (distances <= max_distance)
         if want_climb:
@@ -81,7 +113,7 @@ def sample_routes(floor, rng: np.random.Generator, count: int, min_distance: flo
             continue
         k = int(rng.choice(np.flatnonzero(ok)))
         path = np.asarray(shortest_path(floor, starts[k], goal, spacing=spacing), dtype=np.float64)
-        if len(path) < 2:
+        if len(path) < 2 or not np.all(np.isfinite(path)):
             continue
         routes.append(Route(path[0], path[-1], float(distances[k]), path))
     return routes
@@ -173,7 +205,8 @@ def make_dataset(out_dir, categories: Sequence[str] | None = None, scenes_per_ca
         climb = between_floors if category == "stairs" else 0.0
         wanted = {"train": episodes_per_scene, "val_seen": val_routes} if seen else {"val_unseen": val_routes}
         for split, count in wanted.items():
-            routes = sample_routes(floor, rng, count, min_distance, max_distance, levels, climb)
+            routes = sample_routes(floor, rng, count, min_distance, max_distance, levels, climb,
+                                   annotations=scene.annotations)
             if not routes:
                 raise RouteSamplingError(
                     f"scene {scene.scene_id}: no route with geodesic distance in [{min_distance}, {max_distance}] m")

@@ -157,8 +157,9 @@ class RouteDescriber:
                                     2 * math.pi)
             if abs(change) < self.turn_threshold or indices[k] >= len(points) - 2:
                 continue
-            direction = "around" if abs(change) > math.radians(150) else ("left" if change > 0 else "right")
-            events.append(RouteEvent("turn", indices[k], direction=direction, angle=change))
+            # along a route even a hairpin (round a wall end) is a sharp left or right, not "around"
+            events.append(RouteEvent("turn", indices[k], direction="left" if change > 0 else "right",
+                                     angle=change))
         return events
 
     def _stairs(self, points: np.ndarray) -> list[tuple[int, int, float]]:
@@ -293,6 +294,8 @@ TURN = {
 }
 SLIGHT = {"left": ["bear left", "veer left", "go slightly left"],
           "right": ["bear right", "veer right", "go slightly right"]}
+SHARP = {"left": ["make a sharp left", "turn sharply left", "take a hard left", "double back to the left"],
+         "right": ["make a sharp right", "turn sharply right", "take a hard right", "double back to the right"]}
 STAIRS = {
     "up": ["go up the stairs", "walk up the stairs", "climb the stairs", "take the stairs up",
            "head up the staircase", "go upstairs"],
@@ -393,8 +396,8 @@ class InstructionGenerator:
             elif e.kind == "stairs":
                 clause = _say(rng, STAIRS[e.direction])
                 if nxt is not None and nxt.kind == "enter" and rng.random() < 0.5:
-                    clause += _say(rng, [" to the {room}", " and into the {room}", " up to the {room}"
-                                         if e.direction == "up" else " down to the {room}"], room=nxt.room)
+                    clause += _say(rng, [" to the {room}", " and into the {room}", " and enter the {room}"],
+                                   room=nxt.room)
                     i += 1
                 clauses.append(clause)
             elif e.kind == "enter":
@@ -421,6 +424,8 @@ class InstructionGenerator:
     def _turn(e: RouteEvent, rng) -> str:
         if e.direction in SLIGHT and abs(e.angle) < math.radians(60):
             return _say(rng, SLIGHT[e.direction])
+        if e.direction in SHARP and e.index > 0 and abs(e.angle) > math.radians(135):
+            return _say(rng, SHARP[e.direction])
         return _say(rng, TURN[e.direction])
 
     @staticmethod
