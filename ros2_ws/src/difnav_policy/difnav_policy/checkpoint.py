@@ -32,7 +32,7 @@ def save_checkpoint(path, policy: DifNavPolicy, extra: dict[str, Any] | None = N
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
         "difnav_version": DIFNAV_VERSION,
-        "torch_version": torch.__version__,
+        "torch_version": str(torch.__version__),
         "config": policy.config.to_dict(),
         "state_dict": {k: v.detach().cpu() for k, v in policy.state_dict().items()},
         "action_stats": {"min": policy.action_min.detach().cpu(), "max": policy.action_max.detach().cpu()},
