@@ -46,6 +46,16 @@ def _words(identifier: str) -> str:
     return str(identifier).replace("_", " ").strip().lower()
 
 
+# room types that read badly after "the" on their own
+ROOM_NAMES = {"storage": "storage room", "laundry": "laundry room", "dining": "dining room",
+              "living": "living room", "utility": "utility room"}
+
+
+def _room_name(room_type: str) -> str:
+    name = _words(room_type)
+    return ROOM_NAMES.get(name, name)
+
+
 @dataclass
 class RouteEvent:
     """One thing that happens along the route, at route index `index`."""
@@ -188,7 +198,7 @@ class RouteDescriber:
         raw = []
         for p in points:
             room = annotations.room_at(p)
-            raw.append(_words(room.type) if room is not None else "")
+            raw.append(_room_name(room.type) if room is not None else "")
         filled, last = [], ""
         for name in raw:
             last = name or last
