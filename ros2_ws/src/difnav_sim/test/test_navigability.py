@@ -132,3 +132,14 @@ def test_wrong_inputs_raise():
         NavigableFloor.from_mesh(walls)
     with pytest.raises(ValueError, match="point"):
         NavigableFloor.from_mesh(room_mesh(3.0, 3.0)).snap((1.0, 2.0))
+
+
+def test_ceiling_tops_of_an_indoor_scene_are_not_navigable():
+    mesh = trimesh.util.concatenate([room_mesh(6.0, 6.0), box((0.0, 0.0, 2.5), (6.0, 6.0, 2.6))])
+    floor = NavigableFloor.from_mesh(mesh)
+    assert not floor.is_navigable((3.0, 3.0, 2.6))
+    assert floor.num_components == 1
+    assert floor.component((3.0, 3.0, 0.0)) == floor.largest_component()
+    assert floor.snap((3.0, 3.0, 3.0))[2] == pytest.approx(0.0, abs=1e-4)
+    rng = np.random.default_rng(0)
+    assert all(floor.sample_point(rng)[2] == pytest.approx(0.0, abs=1e-4) for _ in range(20))

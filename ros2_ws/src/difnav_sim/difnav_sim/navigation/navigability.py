@@ -78,7 +78,7 @@ def embree_scene(mesh: trimesh.Trimesh) -> rtcore_scene.EmbreeScene:
 
 def _free_surfaces(scene, xy: np.ndarray, z_top: float, z_bottom: float, agent: AgentSpec):
     """Free floor surfaces under each column, found top-down: (column index, z, rank) with
-    rank 0 the highest free surface of its column. A surface is free when it faces up within
+    rank 0 the highest free surface of its column, and whether open sky is above it. A surface is free when it faces up within
     the slope, the nearest surface above it is at least the agent height away and does not face
     up (else the surface is inside a solid, e.g. the floor under a wall standing on it). Faces at
     the height of a hit (a wall base on the floor) are skipped by re-casting from just below."""
@@ -93,7 +93,7 @@ def _free_surfaces(scene, xy: np.ndarray, z_top: float, z_bottom: float, agent: 
     above_z = np.full(n, np.inf)  # the previous hit of each column: open sky at first
     above_nz = np.full(n, -1.0)
     found = np.zeros(n, dtype=np.int64)
-    columns, heights, ranks = [], [], []
+    columns, heights, ranks, skies = [], [], [], []
     for _ in range(_MAX_HITS_PER_COLUMN):
         result = scene.run(origins, directions[: len(origins)], output=1)
         hit = result["primID"] >= 0
@@ -108,6 +108,7 @@ def _free_surfaces(scene, xy: np.ndarray, z_top: float, z_bottom: float, agent: 
         columns.append(rays[free])
         heights.append(z[free])
         ranks.append(found[rays[free]])
+        skies.append(np.isinf(above_z[rays[free]]))
         found[rays[free]] += 1
         above_z[rays] = z
         above_nz[rays] = nz
@@ -119,8 +120,9 @@ def _free_surfaces(scene, xy: np.ndarray, z_top: float, z_bottom: float, agent: 
         if len(rays) == 0:
             break
     if not columns:
-        return np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64)
-    return np.concatenate(columns), np.concatenate(heights), np.concatenate(ranks)
+        return np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64), np.zeros(0, bool)
+    return (np.concatenate(columns), np.concatenate(heights), np.concatenate(ranks),
+            np.concatenate(skies))
 
 
 def table_graph(table: np.ndarray, direction_weights: np.ndarray, extra_targets=None,
@@ -148,7 +150,7 @@ class NavigableFloor:
 
     def __init__(self, *, agent: AgentSpec, cell_size: float, origin, shape, bounds,
                  node_ij: np.ndarray, node_z: np.ndarray, columns: np.ndarray,
-                 neighbours: np.ndarray, clearance: np.ndarray):
+                 neighbours: np.ndarray, clearance: np.ndarray, roof=None):
         self.agent = agent
         self.cell_size = float(cell_size)
         self.origin = np.asarray(origin, dtype=np.float64)  # (x, y) of the grid's lower corner
@@ -163,13 +165,22 @@ class NavigableFloor:
         self.neighbours = neighbours  # [N, 8] walkable links
         self.clearance = clearance  # [N] metres to the nearest missing link
         self.navigable = clearance >= agent.radius - 1e-9
-        nav = self.navigable
-        self.nav_neighbours = np.where(
-            nav[:, None] & (neighbours >= 0) & nav[np.maximum(neighbours, 0)], neighbours, -1
-        ).astype(np.int64)
+        self._restrict_links()
         self.labels = self._components()
-        self.nav_nodes = np.flatnonzero(nav)
-        self._nav_neighbour_lists = None
+        if roof is not None and np.any(roof & self.navigable):
+            # Indoor scenes: ceiling tops form large floors of their own. A component most of
+            # whose cells are roof cells is not navigable. (A floor under open sky in a scene
+            # without ceilings is kept: it is roof only above the lower floor it connects to.)
+            n_comp = int(self.labels.max()) + 1
+            nav = self.navigable
+            roof_share = (np.bincount(self.labels[nav], weights=roof[nav], minlength=n_comp)
+                          / np.bincount(self.labels[nav], minlength=n_comp))
+            drop = (self.labels >= 0) & (roof_share[np.maximum(self.labels, 0)] > 0.5)
+            if drop.any():
+                self.navigable = nav & ~drop
+                self._restrict_links()
+                self.labels = self._components()
+        self.nav_nodes = np.flatnonzero(self.navigable)
         self.cache = {}  # derived data (geodesic graph, fields) kept with the floor
 
     # ------------------------------------------------------------------ construction
@@ -199,13 +210,15 @@ class NavigableFloor:
         ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
         ii, jj = ii.ravel(), jj.ravel()
         xy = origin + (np.column_stack([ii, jj]) + 0.5) * cell_size
-        column, z, rank = _free_surfaces(scene, xy, hi[2] + 1.0, lo[2], agent)
+        column, z, rank, sky = _free_surfaces(scene, xy, hi[2] + 1.0, lo[2], agent)
         if len(column) == 0:
             raise NoNavigableFloorError("no upward-facing surface with room for the agent above it")
         layers = int(rank.max()) + 1
         node_ij = np.column_stack([ii[column], jj[column]])
         columns = np.full((layers, nx, ny), -1, dtype=np.int64)
         columns[rank, node_ij[:, 0], node_ij[:, 1]] = np.arange(len(column))
+        # Roof cells: under open sky with another floor below (the top of a ceiling slab).
+        roof = sky & (columns[min(1, layers - 1), node_ij[:, 0], node_ij[:, 1]] >= 0) & (layers > 1)
 
         neighbours = cls._link(node_ij, z, columns, agent.max_step_height)
         near_steep = cls._steep_face_columns(mesh, origin, cell_size, (nx, ny), agent)
@@ -214,7 +227,7 @@ class NavigableFloor:
         clearance = cls._clearance(neighbours, cell_size, agent.radius)
         floor = cls(agent=agent, cell_size=cell_size, origin=origin, shape=(nx, ny), bounds=bounds,
                     node_ij=node_ij, node_z=z, columns=columns, neighbours=neighbours,
-                    clearance=clearance)
+                    clearance=clearance, roof=roof)
         if len(floor.nav_nodes) == 0:
             raise NoNavigableFloorError(
                 f"no floor area is wide enough for an agent of radius {agent.radius} m")
@@ -311,6 +324,12 @@ class NavigableFloor:
         limit = radius + 3 * cell_size
         dist = csgraph.dijkstra(graph, directed=True, indices=n, limit=limit)[:n]
         return np.minimum(dist, limit) - 0.5 * cell_size
+
+    def _restrict_links(self):
+        nav = self.navigable
+        nb = self.neighbours
+        self.nav_neighbours = np.where(
+            nav[:, None] & (nb >= 0) & nav[np.maximum(nb, 0)], nb, -1).astype(np.int64)
 
     def _components(self):
         nav = self.navigable
