@@ -1,7 +1,8 @@
 """Timings of the navigation core: ``python -m difnav_sim.bench_navigation``.
 
-Prints the navigability build time, one geodesic field, one shortest path and the cost of one
-executed 0.25 m step, for a 20 m x 20 m two-level mesh built here (box geometry: walls, an
+Prints (best of 3, milliseconds) the navigability build time, the 32-neighbour geodesic graph
+build (once per floor), one full geodesic field, one shortest path given its cached goal field,
+the mean oracle call along an expert walk (radius 0.5 m) and the mean executed 0.25 m step, for a 20 m x 20 m two-level mesh built here (box geometry: walls, an
 upper floor slab over part of the lower floor, a staircase joining them) and, when
 ``difnav_sim.scenes.procedural`` is available, for its generated scenes. The mesh builders are
 also used by the navigation tests.
@@ -87,15 +88,27 @@ def bench(name: str, mesh: trimesh.Trimesh, rng: np.random.Generator, steps: int
     from difnav_sim.navigation.geodesic import GeodesicField, geodesic_graph, shortest_path
     from difnav_sim.navigation.motion import MotionModel
     from difnav_sim.navigation.navigability import NavigableFloor
+    from difnav_sim.navigation.oracle import GeodesicOracle
 
     t_build, floor = _time(lambda: NavigableFloor.from_mesh(mesh))
     comp = floor.largest_component()
     goal = floor.sample_point(rng, comp)
     start = floor.sample_point(rng, comp)
     t_graph, _ = _time(lambda: geodesic_graph(floor, rebuild=True), repeat=1)
-    t_field, field = _time(lambda: GeodesicField(floor, goal))
+    t_field, _ = _time(lambda: GeodesicField(floor, goal))
     t_path, path = _time(lambda: shortest_path(floor, start, goal))
+    oracle = GeodesicOracle(floor, goal, path)
     motion = MotionModel(floor)
+    pose = (start[0], start[1], start[2], 0.0)
+    oracle_calls, t_oracle = 0, 0.0
+    for _ in range(200):
+        t0 = time.perf_counter()
+        answer = oracle.waypoint(pose, 0.5)
+        t_oracle += time.perf_counter() - t0
+        oracle_calls += 1
+        if answer.stop:
+            break
+        pose = motion.step(pose, answer.waypoint).pose
     pose = (start[0], start[1], start[2], 0.0)
     executed, contacts, t_steps = 0, 0, 0.0
     while executed < steps:
@@ -121,10 +134,10 @@ def bench(name: str, mesh: trimesh.Trimesh, rng: np.random.Generator, steps: int
         "field_ms": 1e3 * t_field,
         "path_ms": 1e3 * t_path,
         "path_points": len(path),
+        "oracle_ms": 1e3 * t_oracle / oracle_calls,
         "step_ms": 1e3 * t_steps / executed,
         "contacts_per_step": contacts / executed,
     }
-    del field
     return row
 
 
@@ -143,11 +156,11 @@ def main(argv=None) -> int:
         for category in procedural.CATEGORIES:
             scenes.append((f"procedural/{category}", procedural.generate_scene(category, args.seed).mesh))
     header = ("scene", "cells", "components", "build_ms", "geodesic_graph_ms", "field_ms",
-              "path_ms", "path_points", "step_ms", "contacts_per_step")
-    print(" ".join(f"{h:>18}" for h in header))
+              "path_ms", "path_points", "oracle_ms", "step_ms", "contacts_per_step")
+    print(" ".join(f"{h:>17}" for h in header))
     for name, mesh in scenes:
         row = bench(name, mesh, rng, args.steps)
-        print(" ".join(f"{row[h]:>18.3f}" if isinstance(row[h], float) else f"{row[h]:>18}"
+        print(" ".join(f"{row[h]:>17.3f}" if isinstance(row[h], float) else f"{row[h]:>17}"
                        for h in header))
     return 0
 

@@ -141,5 +141,6 @@ def test_ceiling_tops_of_an_indoor_scene_are_not_navigable():
     assert floor.num_components == 1
     assert floor.component((3.0, 3.0, 0.0)) == floor.largest_component()
     assert floor.snap((3.0, 3.0, 3.0))[2] == pytest.approx(0.0, abs=1e-4)
+    assert floor.floor_height(3.0, 3.0) == pytest.approx(0.0, abs=1e-4)
     rng = np.random.default_rng(0)
     assert all(floor.sample_point(rng)[2] == pytest.approx(0.0, abs=1e-4) for _ in range(20))

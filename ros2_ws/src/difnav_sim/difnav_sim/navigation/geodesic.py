@@ -263,11 +263,15 @@ def shortest_path(floor: NavigableFloor, start, goal, spacing: float = 0.25) -> 
         t = np.arange(1, count + 1) / count
         xy = a[:2] + (b[:2] - a[:2]) * t[:, None]
         reached = floor.trace(np.full(count, corner_nodes[k]), np.repeat(a[None, :2], count, 0), xy)
-        z = np.where(reached >= 0, floor.node_z[np.maximum(reached, 0)], np.nan)
+        z = floor.node_z[np.maximum(reached, 0)]
+        for m in np.flatnonzero(reached < 0):
+            # Sampled off the exact corner sequence of the walk: take the cell's surface
+            # nearest the segment's height.
+            node = floor.node_near(xy[m, 0], xy[m, 1], a[2] + (b[2] - a[2]) * t[m])
+            z[m] = floor.node_z[node] if node >= 0 else a[2] + (b[2] - a[2]) * t[m]
         z[-1] = b[2]
         seg = np.column_stack([xy, z])
         out.extend(seg)
     path = np.array(out)
-    # Keep the resampled spacing uniform per straight piece; the goal is the last point.
     path[-1] = goal_point
     return path

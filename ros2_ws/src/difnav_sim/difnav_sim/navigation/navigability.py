@@ -449,17 +449,19 @@ class NavigableFloor:
         return self.node_at(point) >= 0
 
     def floor_height(self, x: float, y: float, z_hint=None):
-        """Height of the walkable floor at (x, y) closest below ``z_hint`` (plus a step), the
-        highest one when z_hint is None; None when there is none."""
+        """Height of the floor at (x, y) closest below ``z_hint`` (plus a step), the highest
+        one when z_hint is None; navigable surfaces are preferred over other walkable ones
+        (a table top, a ceiling top). None when there is none."""
         ij = self.column_of(float(x), float(y))
         if ij is None:
             return None
-        for node in self.columns[:, ij[0], ij[1]]:
-            if node < 0:
-                break
-            if z_hint is None or self.node_z[node] <= float(z_hint) + self.agent.max_step_height:
-                return float(self.node_z[node])
-        return None
+        nodes = [int(n) for n in self.columns[:, ij[0], ij[1]] if n >= 0]
+        if z_hint is not None:
+            nodes = [n for n in nodes if self.node_z[n] <= float(z_hint) + self.agent.max_step_height]
+        if not nodes:
+            return None
+        navigable = [n for n in nodes if self.navigable[n]]
+        return float(self.node_z[(navigable or nodes)[0]])
 
     def component(self, point) -> int:
         """Connected component of the navigable cell under the point, -1 if not navigable."""

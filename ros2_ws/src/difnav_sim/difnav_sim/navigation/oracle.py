@@ -106,12 +106,16 @@ class GeodesicOracle:
         return OracleAnswer(candidates[choice], d_goal, False)
 
     def _choose_subgoal(self, here, radius) -> GeodesicField:
+        # Geodesic is never shorter than straight: only nearby reference points can qualify.
+        near = np.flatnonzero(np.linalg.norm(self.reference_path - here, axis=1) <= self.subgoal_distance)
+        if len(near) == 0:
+            return self.goal_field
         reach = GeodesicField(self.floor, here, max_distance=self.subgoal_distance + 0.5)
-        d_ref = reach.distance(self.reference_path)
-        within = np.flatnonzero(d_ref <= self.subgoal_distance)
+        d_ref = reach.distance(self.reference_path[near])
+        within = near[d_ref <= self.subgoal_distance]
         if len(within) == 0:
             return self.goal_field
-        progress = int(np.argmin(d_ref))
+        progress = int(near[np.argmin(d_ref)])
         ahead = within[within >= progress]
         return self._subgoal_field(int(ahead.max()), radius)
 
