@@ -230,7 +230,7 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
     if world > 1:
         model = nn.parallel.DistributedDataParallel(
             model, device_ids=[dev.index] if dev.type == "cuda" else None,
-            find_unused_parameters=True)
+            find_unused_parameters=False)
 
     def checkpoint() -> None:
         if rank != 0:

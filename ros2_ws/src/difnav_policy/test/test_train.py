@@ -1,0 +1,163 @@
+"""Training from episode bags: overfitting a tiny set, checkpoint that acts, resume, init, cache."""
+
+import json
+import math
+import os
+
+import numpy as np
+import pytest
+import torch
+
+from difnav_policy.checkpoint import load_checkpoint
+from difnav_policy.data.bags import write_episode_record
+from difnav_policy.data.features import FeatureCache
+from difnav_policy.data.records import DecisionRecord, EpisodeRecord
+from difnav_policy.model import DifNavConfig, DifNavPolicy
+from difnav_policy.training.train import load_training_data, main, train
+
+# A small policy so that a few dozen CPU steps overfit a dozen samples.
+CONFIG = dict(rgb_input_size=32, depth_input_size=32, hidden_size=64, num_heads=4,
+              down_dims=(32, 64, 128), diffusion_step_embed_dim=32, depth_cnn_channels=(8, 16, 32, 32),
+              distance_mlp=(32, 16), instruction_layers=1, cross_modal_layers=1, panorama_layers=1)
+TURNS = (-0.6, 0.0, 0.6)
+
+
+def small_config():
+    return DifNavConfig.preset("cpu", **CONFIG)
+
+
+def episode(index, rng, decisions=4):
+    """A walk whose every turn is written into the panorama's red channel (learnable)."""
+    out, (x, y, yaw) = [], (0.0, 0.0, 0.0)
+    for step in range(decisions):
+        turn = TURNS[int(rng.integers(3))]
+        rgb = np.zeros((12, 16, 16, 3), np.uint8)
+        rgb[..., 0] = int(127 + 180 * turn)
+        rgb[..., 1] = rng.integers(0, 256)
+        waypoint = np.array([x + 0.5 * math.cos(yaw + turn), y + 0.5 * math.sin(yaw + turn), 0.0])
+        out.append(DecisionRecord(
+            step=step, rgb=rgb, depth=np.full((12, 16, 16), 2.0 + step, np.float32),
+            headings=(np.arange(12) * np.pi / 6).astype(np.float32), pose=(x, y, 0.0, yaw),
+            label_valid=step != 1 or index != 0, expert_waypoint=waypoint,
+            expert_stop=step == decisions - 1, expert_geodesic_distance=3.0 - 0.5 * step,
+            expert_executed=True, executed_waypoint=waypoint, executed_stop=False,
+            policy_waypoint=waypoint, policy_stop=False, policy_predicted_distance=0.0))
+        x, y, yaw = waypoint[0], waypoint[1], yaw + turn
+    return EpisodeRecord(episode_id=str(index), instruction=("turn left", "turn right", "go on")[index],
+                         decisions=out)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    # One thread: the test machine's two cores are shared; several threads then spin and crawl.
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="module")
+def bag_dir(tmp_path_factory):
+    root = tmp_path_factory.mktemp("bags")
+    rng = np.random.default_rng(0)
+    for i in range(3):
+        write_episode_record(root / f"ep{i}", episode(i, rng), storage="sqlite3" if i == 2 else "mcap")
+    return root
+
+
+@pytest.fixture(scope="module")
+def cache_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("features")
+
+
+def fixed_noise_loss(policy, batch, draws=6):
+    """Diffusion+distance loss with fixed noise and timesteps, dropout off: comparable across weights."""
+    policy.eval()
+    with torch.no_grad():
+        return float(np.mean([policy.compute_loss(batch, generator=torch.Generator().manual_seed(k))["loss"]
+                              for k in range(draws)]))
+
+
+def test_overfitting_lowers_loss_and_checkpoint_acts(bag_dir, cache_dir, tmp_path):
+    out = train(small_config(), [bag_dir], tmp_path / "ck.pt", steps=60, batch_size=16, lr=1e-3,
+                warmup_steps=5, log_every=1, cache_dir=cache_dir, progress=False, seed=0)
+    assert out == tmp_path / "ck.pt"
+
+    torch.manual_seed(0)  # train() seeds the same way before building the policy
+    initial = DifNavPolicy(small_config())
+    data = load_training_data(initial, [bag_dir], cache_dir)
+    assert len(data.samples) == 11  # 12 decisions, one without a valid label
+    initial.fit_action_stats(torch.from_numpy(np.stack([s.action for s in data.samples])))
+    batch = data.dataset.collate([data.dataset[i] for i in range(len(data.dataset))])
+
+    policy, extra = load_checkpoint(out)
+    torch.testing.assert_close(policy.action_min, initial.action_min)
+    torch.testing.assert_close(policy.action_max, initial.action_max)
+    before, after = fixed_noise_loss(initial, batch), fixed_noise_loss(policy, batch)
+    assert after < 0.7 * before, (before, after)  # measured here: 1.05 -> 0.52
+    assert extra["train_state"]["step"] == 60 and extra["num_samples"] == 11
+
+    acted = policy.act(batch, num_samples=4, generator=torch.Generator().manual_seed(0))
+    assert acted.samples.shape == (11, 4, 1, 2) and acted.chosen.shape == (11, 1, 2)
+    assert torch.isfinite(acted.samples).all() and acted.stop.shape == (11,)
+
+    log = json.loads((tmp_path / "ck.log.json").read_text())
+    assert log["steps"] == 60 and log["samples_per_s"] > 0 and len(log["losses"]) == 60
+    assert {"loss", "diffusion", "distance", "lr"} <= set(log["losses"][0])
+
+
+def test_resume_continues_step_count(bag_dir, cache_dir, tmp_path):
+    out = tmp_path / "ck.pt"
+    train(small_config(), [bag_dir], out, steps=4, batch_size=4, cache_dir=cache_dir,
+          progress=False, log_every=1)
+    first = load_checkpoint(out)[1]["train_state"]
+    train(None, [bag_dir], out, resume=True, steps=7, batch_size=4, cache_dir=cache_dir,
+          progress=False, log_every=1)
+    state = load_checkpoint(out)[1]["train_state"]
+    assert state["step"] == 7 and state["scheduler"]["last_epoch"] == 7
+    assert state["ema"]["optimization_step"] == 7
+    assert [e["step"] for e in state["history"]] == list(range(1, 8))
+    assert state["history"][:4] == first["history"]
+    log = json.loads((tmp_path / "ck.log.json").read_text())
+    assert log["steps_this_run"] == 3 and log["steps"] == 7
+
+
+def test_init_keeps_its_action_stats_and_cli(bag_dir, cache_dir, tmp_path):
+    base = tmp_path / "base.pt"
+    config_file = tmp_path / "config.json"
+    config_file.write_text(json.dumps(small_config().to_dict()))
+    assert main(["--bags", str(bag_dir), "--out", str(base), "--config", str(config_file),
+                 "--steps", "2", "--batch-size", "4", "--cache-dir", str(cache_dir),
+                 "--no-progress"]) == 0
+    stats = load_checkpoint(base)[0].action_max.clone()
+    tuned = train(None, [bag_dir], tmp_path / "tuned.pt", init=base, steps=2, batch_size=4,
+                  cache_dir=cache_dir, spacing=0.25, progress=False)
+    torch.testing.assert_close(load_checkpoint(tuned)[0].action_max, stats)
+
+
+def test_feature_cache_is_reused_and_invalidated(bag_dir, tmp_path):
+    policy = DifNavPolicy(small_config())
+    data = load_training_data(policy, [bag_dir], tmp_path / "cache")
+    cache = FeatureCache(policy, tmp_path / "cache")
+    assert all(cache.has(b) for b in data.bags)
+    again = cache.load(data.bags[0])
+    torch.testing.assert_close(again.panorama["rgb"], data.features[0].panorama["rgb"])
+    (mcap,) = data.bags[0].glob("*.mcap")
+    stat = mcap.stat()
+    os.utime(mcap, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000_000))
+    try:
+        assert not cache.has(data.bags[0])
+    finally:
+        os.utime(mcap, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+    other = FeatureCache(DifNavPolicy(DifNavConfig.preset("cpu", **{**CONFIG, "depth_input_size": 16})),
+                         tmp_path / "cache")
+    assert not other.has(data.bags[0])
+
+
+def test_wrong_arguments(tmp_path):
+    with pytest.raises(ValueError, match="exactly one of epochs or steps"):
+        train(small_config(), [tmp_path], tmp_path / "x.pt", epochs=1, steps=1)
+    with pytest.raises(ValueError, match="no training samples"):
+        train(small_config(), [tmp_path], tmp_path / "x.pt", steps=1, cache_dir=tmp_path)
+    with pytest.raises(ValueError, match="neither a preset"):
+        train("tiny", [tmp_path], tmp_path / "x.pt", steps=1)
