@@ -281,11 +281,3 @@ def build_rgb_encoder(config: DifNavConfig) -> FrozenModule:
         return ClipImageEncoder(config.clip_model_name, config.clip_weights)
     raise ValueError(f"unknown rgb_encoder {config.rgb_encoder!r}")
 
-
-def rgb_feature_dim(config: DifNavConfig) -> int:
-    """Dimension of the frozen RGB features without building the encoder (CLIP: from weights)."""
-    if config.rgb_encoder == "efficientnet_lite0":
-        return EfficientNetLite0Encoder.out_dim
-    if "rgb_feature_dim" in config.extra:
-        return int(config.extra["rgb_feature_dim"])
-    return ClipImageEncoder(config.clip_model_name, config.clip_weights).out_dim
