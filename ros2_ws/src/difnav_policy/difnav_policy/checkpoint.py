@@ -45,12 +45,11 @@ def save_checkpoint(path, policy: DifNavPolicy, extra: dict[str, Any] | None = N
     return path
 
 
-def load_checkpoint(path, map_location="cpu") -> tuple[DifNavPolicy, dict[str, Any]]:
-    path = Path(path)
+def _read_payload(path: Path) -> tuple[dict[str, Any], DifNavConfig]:
     if not path.is_file():
         raise CheckpointError(f"{path}: checkpoint file not found")
     try:
-        payload = torch.load(path, map_location=map_location, weights_only=True)
+        payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:
         raise CheckpointError(f"{path}: not a readable torch checkpoint ({type(exc).__name__}: {exc})") from exc
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
@@ -65,6 +64,17 @@ def load_checkpoint(path, map_location="cpu") -> tuple[DifNavPolicy, dict[str, A
         config = DifNavConfig.from_dict(payload["config"])
     except (TypeError, ValueError) as exc:
         raise CheckpointError(f"{path}: incompatible config: {exc}") from exc
+    return payload, config
+
+
+def read_checkpoint_config(path) -> DifNavConfig:
+    """The config of a checkpoint without building the policy (e.g. to set up a simulator)."""
+    return _read_payload(Path(path))[1]
+
+
+def load_checkpoint(path, map_location="cpu") -> tuple[DifNavPolicy, dict[str, Any]]:
+    path = Path(path)
+    payload, config = _read_payload(path)
     try:
         policy = DifNavPolicy(config)
     except (ValueError, ImportError, OSError) as exc:
