@@ -60,7 +60,7 @@ def tiny_dataset(tmp_path_factory):
     out = tmp_path_factory.mktemp("tiny_dataset")
     make_dataset(out, scenes_per_category=1, episodes_per_scene=2, val_episodes_per_scene=1,
                  unseen_scenes_per_category=1, instructions_per_route=1, seed=3,
-                 min_distance=3.0, max_distance=7.0, progress=False)
+                 min_distance=3.0, max_distance=10.0, progress=False)
     return out
 
 
