@@ -1,6 +1,6 @@
 """Panorama rendering speed on generated scenes, plus a top-down map and a panorama strip per category.
 
-    python -m difnav_sim.bench_render [--out ./out/bench_sim] [--seed 0] [--repeats 20]
+    python -m difnav_sim.bench_render [--out ./out/bench_sim] [--seed 0] [--repeats 20] [--workers 1 2]
 """
 
 from __future__ import annotations
@@ -42,7 +42,8 @@ def viewpoint(annotations) -> tuple:
 
 
 def time_render(renderer: PanoramaRenderer, pose, repeats: int) -> tuple:
-    """Median wall and CPU milliseconds per panorama (CPU time shows the cost on a busy machine)."""
+    """Median wall and CPU milliseconds per panorama (CPU time of this process: on a busy machine it
+    shows the cost; with worker processes it leaves their share out)."""
     renderer.render(pose)
     wall, cpu = [], []
     for _ in range(repeats):
@@ -60,25 +61,29 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=20, help="renders per measurement (median reported)")
     parser.add_argument("--sizes", type=int, nargs="+", default=[64, 128, 224])
     parser.add_argument("--views", type=int, default=12)
+    parser.add_argument("--workers", type=int, nargs="+", default=[1, 2],
+                        help="renderer worker processes to measure (1 = in-process)")
     args = parser.parse_args(argv)
     if args.repeats < 1:
         parser.error("--repeats must be >= 1")
     args.out.mkdir(parents=True, exist_ok=True)
     strip_size = 128 if 128 in args.sizes else args.sizes[0]
-    header = f"{'scene':<20}{'faces':>7}" + "".join(f"{f'{s}px wall/cpu ms':>22}" for s in args.sizes)
+    header = f"{'scene':<20}{'faces':>7}{'workers':>8}" + "".join(f"{f'{s}px wall/cpu ms':>22}" for s in args.sizes)
     print(f"{args.views}-view RGB-D panorama, median of {args.repeats} renders")
     print(header)
     for category in CATEGORIES:
         scene = generate_scene(category, args.seed)
         pose = viewpoint(scene.annotations)
-        row = f"{scene.scene_id:<20}{len(scene.mesh.faces):>7}"
-        for size in args.sizes:
-            renderer = PanoramaRenderer(scene.mesh, width=size, height=size, num_views=args.views)
-            wall, cpu = time_render(renderer, pose, args.repeats)
-            row += f"{f'{wall:.1f} / {cpu:.1f}':>22}"
-            if size == strip_size:
-                strip = renderer.render(pose)
-        print(row, flush=True)
+        for workers in args.workers:
+            row = f"{scene.scene_id:<20}{len(scene.mesh.faces):>7}{workers:>8}"
+            for size in args.sizes:
+                with PanoramaRenderer(scene.mesh, width=size, height=size, num_views=args.views,
+                                      workers=workers) as renderer:
+                    wall, cpu = time_render(renderer, pose, args.repeats)
+                    row += f"{f'{wall:.1f} / {cpu:.1f}':>22}"
+                    if size == strip_size:
+                        strip = renderer.render(pose)
+            print(row, flush=True)
         plot_topdown(scene, args.out / f"{scene.scene_id}_topdown.png", trajectory=[pose[:3]],
                      title=f"{scene.scene_id} (dot: panorama viewpoint)")
         panorama_strip(strip, args.out / f"{scene.scene_id}_panorama.png")

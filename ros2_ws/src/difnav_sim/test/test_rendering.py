@@ -170,3 +170,20 @@ def test_panorama_strip_writes_rgb_and_depth_rows(room, tmp_path):
     assert ((image[..., 0] > 2 * image[..., 1] + 10) & (image[..., 0] > 150)).sum() > 100  # the red wall
     with pytest.raises(ValueError):
         panorama_strip(PanoramaFrame(frame.rgb[0], frame.depth, frame.headings, frame.hfov, 10.0), tmp_path / "x.png")
+
+
+def test_worker_processes_render_the_same_frames(room):
+    single = PanoramaRenderer(room, width=24, height=16)
+    with PanoramaRenderer(room, width=24, height=16, workers=2) as split:
+        for pose in [(0.0, 0.0, 0.0, 0.0), (1.0, 2.0, 0.0, 2.5)]:
+            a, b = single.render(pose), split.render(pose)
+            np.testing.assert_array_equal(a.rgb, b.rgb)
+            np.testing.assert_array_equal(a.depth, b.depth)
+        kept = split.render((0.0, 0.0, 0.0, 0.0))
+        split.render((1.0, 1.0, 0.0, 1.0))
+        np.testing.assert_array_equal(kept.depth, single.render((0.0, 0.0, 0.0, 0.0)).depth)
+    split.close()  # closing twice is fine
+    with pytest.raises(RuntimeError):
+        split.render((0.0, 0.0, 0.0, 0.0))
+    with pytest.raises(ValueError):
+        PanoramaRenderer(room, workers=0)

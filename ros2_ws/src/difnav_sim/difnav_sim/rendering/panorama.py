@@ -8,7 +8,11 @@ Image row 0 is the top, column 0 the left. Depth is the distance along the view 
 from __future__ import annotations
 
 import math
+import multiprocessing
+import multiprocessing.connection
+import weakref
 from dataclasses import dataclass
+from multiprocessing import shared_memory
 
 import numpy as np
 import trimesh
@@ -50,8 +54,91 @@ def view_directions(width: int, height: int, num_views: int, hfov: float) -> np.
     return np.stack([x, y, z], axis=-1).reshape(-1, 3)
 
 
+class _Tracer:
+    """Casts and shades one slice of the panorama's rays (in this process or in a worker)."""
+
+    def __init__(self, triangles, normals, colours, directions, camera_height: float, max_depth: float):
+        self.scene = rtcore_scene.EmbreeScene()
+        TriangleMesh(self.scene, triangles)
+        self.normals, self.colours = normals, colours
+        self.directions = directions
+        self.inverse_norm = (1.0 / np.linalg.norm(directions, axis=1)).astype(np.float32)
+        self.world = np.empty_like(directions)
+        self.camera_height, self.max_depth = camera_height, max_depth
+
+    def trace(self, pose, rgb_out, depth_out):
+        x, y, z, yaw = pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        d0, world = self.directions, self.world
+        np.multiply(d0[:, 0], c, out=world[:, 0])
+        world[:, 0] -= s * d0[:, 1]
+        np.multiply(d0[:, 0], s, out=world[:, 1])
+        world[:, 1] += c * d0[:, 1]
+        world[:, 2] = d0[:, 2]
+        # every ray starts at the camera: a zero-stride view instead of an [N, 3] copy
+        origins = np.broadcast_to(np.array([x, y, z + self.camera_height], dtype=np.float32), world.shape)
+        far = np.full(len(world), self.max_depth, dtype=np.float32)
+        hit = self.scene.run(origins, world, dists=far, output=1)
+        prim = hit["primID"]
+        # rays that miss keep tfar = max_depth; the clamp guards against tfar returned as inf
+        np.minimum(hit["tfar"], self.max_depth, out=depth_out)
+
+        # np.take is several times faster than fancy indexing; index -1 picks the miss row
+        normals = np.take(self.normals, prim, axis=0)
+        cosine = np.einsum("ij,ij->i", normals, world)
+        np.abs(cosine, out=cosine)
+        cosine *= self.inverse_norm
+        cosine *= 1.0 - AMBIENT
+        cosine += AMBIENT
+        rgb = np.take(self.colours, prim, axis=0)
+        rgb *= cosine[:, None]
+        rgb += 0.5
+        rgb_out[:] = rgb
+
+
+def _worker(conn, arrays, camera_height, max_depth, rgb_name, depth_name, start, stop, total):
+    rgb_shm = shared_memory.SharedMemory(name=rgb_name)
+    depth_shm = shared_memory.SharedMemory(name=depth_name)
+    rgb = np.ndarray((total, 3), dtype=np.uint8, buffer=rgb_shm.buf)[start:stop]
+    depth = np.ndarray((total,), dtype=np.float32, buffer=depth_shm.buf)[start:stop]
+    tracer = _Tracer(*arrays, camera_height, max_depth)
+    conn.send("ready")
+    while True:
+        try:
+            pose = conn.recv()
+        except EOFError:  # the renderer's process went away
+            break
+        if pose is None:
+            break
+        tracer.trace(pose, rgb, depth)
+        conn.send("done")
+    del rgb, depth  # views into the shared buffers must go before close()
+    rgb_shm.close()
+    depth_shm.close()
+
+
+def _shutdown(processes, connections, memories):
+    for conn in connections:
+        try:
+            conn.send(None)
+        except (BrokenPipeError, OSError):
+            pass
+    for process in processes:
+        process.join(timeout=2.0)
+        if process.is_alive():
+            process.terminate()
+    for memory in memories:
+        memory.close()
+        memory.unlink()
+
+
 class PanoramaRenderer:
-    """Renders RGB-D panoramas of one mesh; ray directions are built once per resolution."""
+    """Renders RGB-D panoramas of one mesh; ray directions are built once per resolution.
+
+    embreex casts rays one by one while holding the GIL, so workers > 1 splits the rays over
+    that many processes (started once, results in shared memory); workers=1 renders in-process.
+    Call close() (or use it as a context manager) to stop the workers early.
+    """
 
     def __init__(
         self,
@@ -62,6 +149,7 @@ class PanoramaRenderer:
         hfov: float = math.radians(90),
         max_depth: float = 10.0,
         camera_height: float = 1.25,
+        workers: int = 1,
     ):
         if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
             raise ValueError("mesh must be a trimesh.Trimesh with at least one face")
@@ -73,72 +161,97 @@ class PanoramaRenderer:
             raise ValueError(f"hfov must be in (0, pi) radians, got {hfov}")
         if max_depth <= 0:
             raise ValueError(f"max_depth must be > 0, got {max_depth}")
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
         self.width, self.height, self.num_views = int(width), int(height), int(num_views)
         self.hfov, self.max_depth, self.camera_height = float(hfov), float(max_depth), float(camera_height)
         self.headings = (np.arange(self.num_views) * (2.0 * math.pi / self.num_views)).astype(np.float32)
 
         triangles = np.asarray(mesh.vertices, dtype=np.float64)[np.asarray(mesh.faces)]
-        self._scene = rtcore_scene.EmbreeScene()
-        TriangleMesh(self._scene, triangles.astype(np.float32))
-
         normals = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
         length = np.linalg.norm(normals, axis=1, keepdims=True)
         normals = np.where(length > 0, normals / np.maximum(length, 1e-30), 0.0)
         colours = np.asarray(mesh.visual.face_colors, dtype=np.float32)[:, :3]
         # a trailing row for primID -1 (miss), so a plain gather handles misses
-        self._normals = np.vstack([normals, np.zeros((1, 3))]).astype(np.float32)
-        self._colours = np.vstack([colours, MISS_COLOUR[None]]).astype(np.float32)
+        normals = np.vstack([normals, np.zeros((1, 3))]).astype(np.float32)
+        colours = np.vstack([colours, MISS_COLOUR[None]]).astype(np.float32)
+        triangles = triangles.astype(np.float32)
+        directions = view_directions(self.width, self.height, self.num_views, self.hfov).astype(np.float32)
+        self._num_rays = len(directions)
+        self.workers = min(workers, self._num_rays)
 
-        self._directions = view_directions(self.width, self.height, self.num_views, self.hfov)
-        self._inverse_norm = (1.0 / np.linalg.norm(self._directions, axis=1)).astype(np.float32)
-        self._directions = self._directions.astype(np.float32)
-        self._world = np.empty((len(self._directions), 3), dtype=np.float32)
+        if self.workers == 1:
+            self._tracer = _Tracer(triangles, normals, colours, directions, self.camera_height, self.max_depth)
+            return
+        self._tracer = None
+        n = self._num_rays
+        self._rgb_shm = shared_memory.SharedMemory(create=True, size=3 * n)
+        self._depth_shm = shared_memory.SharedMemory(create=True, size=4 * n)
+        self._rgb = np.ndarray((n, 3), dtype=np.uint8, buffer=self._rgb_shm.buf)
+        self._depth = np.ndarray((n,), dtype=np.float32, buffer=self._depth_shm.buf)
+        # fork: spawn would re-run the caller's __main__; the children only touch numpy and embree
+        context = multiprocessing.get_context("fork")
+        bounds = np.linspace(0, n, self.workers + 1).astype(int)
+        self._connections, self._processes = [], []
+        for start, stop in zip(bounds[:-1], bounds[1:]):
+            ours, theirs = context.Pipe()
+            arrays = (triangles, normals, colours, directions[start:stop])
+            process = context.Process(
+                target=_worker, daemon=True,
+                args=(theirs, arrays, self.camera_height, self.max_depth, self._rgb_shm.name,
+                      self._depth_shm.name, int(start), int(stop), n),
+            )
+            process.start()
+            self._connections.append(ours)
+            self._processes.append(process)
+        self._finalizer = weakref.finalize(
+            self, _shutdown, self._processes, self._connections, [self._rgb_shm, self._depth_shm])
+        for conn, process in zip(self._connections, self._processes):
+            ready = multiprocessing.connection.wait([conn, process.sentinel], timeout=60.0)
+            if conn not in ready or conn.recv() != "ready":
+                self.close()
+                raise RuntimeError("a panorama render worker did not start")
 
     @property
     def shape(self) -> tuple:
         return (self.num_views, self.height, self.width)
 
+    def close(self):
+        """Stop the worker processes (no-op with workers=1)."""
+        if self._tracer is None:
+            self._rgb = self._depth = None
+            self._finalizer()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
     def render(self, pose) -> PanoramaFrame:
         """pose = (x, y, z_floor, yaw); the camera sits camera_height above z_floor."""
         if len(pose) != 4:
             raise ValueError(f"pose must be (x, y, z_floor, yaw), got {pose!r}")
-        x, y, z, yaw = (float(v) for v in pose)
-        if not all(math.isfinite(v) for v in (x, y, z, yaw)):
+        pose = tuple(float(v) for v in pose)
+        if not all(math.isfinite(v) for v in pose):
             raise ValueError(f"pose must be finite, got {pose!r}")
-        c, s = math.cos(yaw), math.sin(yaw)
-        d0 = self._directions
-        world = self._world
-        np.multiply(d0[:, 0], c, out=world[:, 0])
-        world[:, 0] -= s * d0[:, 1]
-        np.multiply(d0[:, 0], s, out=world[:, 1])
-        world[:, 1] += c * d0[:, 1]
-        world[:, 2] = d0[:, 2]
-        # every ray starts at the camera: a zero-stride view instead of an [N, 3] copy
-        origins = np.broadcast_to(np.array([x, y, z + self.camera_height], dtype=np.float32), world.shape)
-        # embree writes the hit distances into this array: a new one per frame, owned by the frame
-        far = np.full(len(world), self.max_depth, dtype=np.float32)
-        hit = self._scene.run(origins, world, dists=far, output=1)
-        prim = hit["primID"]
-        depth = hit["tfar"]
-        # rays that miss keep tfar = max_depth; clamp guards against tfar returned as inf
-        np.minimum(depth, self.max_depth, out=depth)
-
-        # np.take is several times faster than fancy indexing; index -1 picks the miss row
-        normals = np.take(self._normals, prim, axis=0)
-        cosine = np.einsum("ij,ij->i", normals, world)
-        np.abs(cosine, out=cosine)
-        cosine *= self._inverse_norm
-        cosine *= 1.0 - AMBIENT
-        cosine += AMBIENT
-        rgb = np.take(self._colours, prim, axis=0)
-        rgb *= cosine[:, None]
-        rgb += 0.5
-        rgb = rgb.astype(np.uint8)
-
+        if self._tracer is not None:
+            rgb = np.empty((self._num_rays, 3), dtype=np.uint8)
+            depth = np.empty(self._num_rays, dtype=np.float32)
+            self._tracer.trace(pose, rgb, depth)
+        else:
+            if self._rgb is None:
+                raise RuntimeError("render() after close()")
+            for conn in self._connections:
+                conn.send(pose)
+            for conn in self._connections:
+                if conn.recv() != "done":
+                    raise RuntimeError("a panorama render worker failed")
+            rgb, depth = self._rgb.copy(), self._depth.copy()
         v, h, w = self.shape
         return PanoramaFrame(
             rgb=rgb.reshape(v, h, w, 3),
-            depth=depth.reshape(v, h, w).astype(np.float32, copy=False),
+            depth=depth.reshape(v, h, w),
             headings=self.headings.copy(),
             hfov=self.hfov,
             max_depth=self.max_depth,
