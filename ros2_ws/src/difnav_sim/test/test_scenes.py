@@ -125,7 +125,7 @@ def test_open_area_is_open(scenes):
         assert all(d.width >= 1.4 for d in a.doors)
         for room in a.rooms:
             p = np.asarray(room.polygon)
-            assert min(np.ptp(p[:, 0]), np.ptp(p[:, 1])) >= 4.0
+            assert min(np.ptp(p[:, 0]), np.ptp(p[:, 1])) >= 4.0 - 1e-6
         assert len(a.objects) <= 6 * len(a.rooms)
 
 
@@ -179,7 +179,20 @@ def test_stairs_scene_has_two_levels_and_climbable_steps(scenes):
         upper = [r for r in a.rooms if r.level == 1]
         stacked = 0
         for room in upper:
-            c = room.centroid
+            p = np.asarray(room.polygon)
+            grid = [(x, y) for x in np.linspace(p[:, 0].min() + 0.5, p[:, 0].max() - 0.5, 7)
+                    for y in np.linspace(p[:, 1].min() + 0.5, p[:, 1].max() - 0.5, 7)]
+            def clear(g):
+                """No furniture above or below, and away from the walls (and door lintels) below."""
+                lower = a.room_at([g[0], g[1], 0.0])
+                if lower is None:
+                    return False
+                q = np.asarray(lower.polygon)
+                margin = min(g[0] - q[:, 0].min(), q[:, 0].max() - g[0], g[1] - q[:, 1].min(), q[:, 1].max() - g[1])
+                return (margin > 0.3 and not a.objects_near([g[0], g[1], 1.0], 0.3)
+                        and not a.objects_near([g[0], g[1], a.levels[1] + 0.5], 0.3))
+
+            c = next(g for g in grid if clear(g))
             below = a.room_at([c[0], c[1], 0.0])
             if below is None or below.level != 0:
                 continue

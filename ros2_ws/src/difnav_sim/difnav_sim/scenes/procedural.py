@@ -368,7 +368,7 @@ def _strip(x0: float, x1: float, y0: float, y1: float, count: int, rng, min_widt
 
 def _layout_narrow_space(rng) -> _Layout:
     layout = _Layout(rng, "narrow_space")
-    length, depth = _round(rng.uniform(10.0, 16.0)), _round(rng.uniform(7.5, 10.0))
+    length, depth = _round(rng.uniform(10.0, 16.0)), _round(rng.uniform(8.0, 10.0))
     corridor_rect = 1.0 + WALL_THICKNESS  # 1.0 m clear between the two half walls
     y_c = _round(rng.uniform(3.0, depth - corridor_rect - 3.0))
     corridor = layout.add_room("hallway", 0, Rect(0.0, y_c, length, y_c + corridor_rect), 0.0)
