@@ -268,7 +268,7 @@ class _Layout:
         self._door_spans: dict = {}
 
     def add_room(self, type_: str, level: int, rect: Rect, floor_z: float, height: float = ROOM_HEIGHT) -> RoomPlan:
-        room = RoomPlan(f"room_{len(self.rooms)}", type_, level, rect, floor_z, height)
+        room = RoomPlan(f"room_{len(self.rooms)}", str(type_), level, rect, floor_z, height)
         self.rooms.append(room)
         return room
 
