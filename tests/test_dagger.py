@@ -3,7 +3,6 @@ labels (alpha 0), bags that train, and bags that survive a kill -9 of the record
 
 import os
 import signal
-import time
 
 import pytest
 
@@ -23,7 +22,7 @@ def train_ids(dataset, n):
 
 def test_alpha_one_records_expert_demonstrations_that_succeed(tiny_dataset, tmp_path):
     runs, failures, _ = collect(tiny_dataset, "train", train_ids(tiny_dataset, 2), tmp_path / "bags",
-                                1.0, None, tmp_path, observation=OBSERVATION, max_steps=60)
+                                1.0, None, tmp_path, observation=OBSERVATION, max_steps=60, timeout=120)
     assert not failures and len(runs) == 2
     assert all(run.result["success"] for run in runs), [r.result for r in runs]
     bags = list_episode_bags(tmp_path / "bags")
@@ -38,7 +37,7 @@ def test_alpha_one_records_expert_demonstrations_that_succeed(tiny_dataset, tmp_
 
 def test_alpha_zero_runs_the_policy_with_expert_labels(tiny_dataset, tiny_checkpoint, tmp_path):
     runs, failures, _ = collect(tiny_dataset, "train", train_ids(tiny_dataset, 1), tmp_path / "bags",
-                                0.0, tiny_checkpoint, tmp_path, observation=OBSERVATION, max_steps=4)
+                                0.0, tiny_checkpoint, tmp_path, observation=OBSERVATION, max_steps=4, timeout=120)
     assert not failures and len(runs) == 1
     record = read_episode_bag(list_episode_bags(tmp_path / "bags")[0])
     assert record.decisions
@@ -61,15 +60,15 @@ def test_kill_9_of_the_recorder_leaves_earlier_bags_readable(tiny_dataset, tmp_p
             "alpha": 1.0, "expert_only": True, "bag_dir": str(bag_dir)})
         runner = EpisodeRunner("kill_test_runner")
         try:
-            runner.wait_ready(120, liveness=stack.check)
+            runner.wait_ready(120, liveness=stack.check, navigator=False)
             runner.run(ids[0], "train", timeout=300, liveness=stack.check)
             assert wait_for(lambda: len(list_episode_bags(bag_dir)) == 1, 30)
             # Start the second episode and kill the recorder while it records.
             request = runner.StartEpisode.Request(episode_id=ids[1], split="train")
             future = runner.start_client.call_async(request)
-            runner.spin_until(future.done, 60)
-            runner.instruction_pub.publish(runner.String(data=future.result().episode.instruction))
-            runner.spin_until(lambda: False, 1.5)
+            # Kill as soon as the recorder has its bag open (the episode lasts a few 100 ms).
+            assert wait_for(lambda: any(p.name.endswith(".partial") for p in bag_dir.iterdir()),
+                            30, interval=0.002)
             os.killpg(expert.process.pid, signal.SIGKILL)
             expert.process.wait()
         finally:
@@ -87,7 +86,7 @@ def test_bags_round_trip_into_the_training_dataset(tiny_dataset, tmp_path):
     from difnav_policy.model import DifNavConfig
 
     collect(tiny_dataset, "train", train_ids(tiny_dataset, 1), tmp_path / "bags", 1.0, None,
-            tmp_path, observation=OBSERVATION, max_steps=60)
+            tmp_path, observation=OBSERVATION, max_steps=60, timeout=120)
     record = read_episode_bag(list_episode_bags(tmp_path / "bags")[0])
     samples = build_samples([record], DifNavConfig.preset("cpu", rgb_hw=(32, 32), depth_hw=(32, 32)))
     assert len(samples) == len(record.decisions)

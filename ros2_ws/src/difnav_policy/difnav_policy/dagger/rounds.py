@@ -57,7 +57,8 @@ def collect(dataset: Path, split: str, episode_ids, bag_dir: Path, alpha: float,
                             "oracle_radius": float(observation["oracle_radius"])})
         began = time.monotonic()
         runs, failures = run_episodes(stack, episodes, split, timeout,
-                                      f"collect alpha={alpha:g}", restart_simulator)
+                                      f"collect alpha={alpha:g}", restart_simulator,
+                                      navigator=checkpoint is not None)
         wall = time.monotonic() - began
     return runs, failures, wall
 

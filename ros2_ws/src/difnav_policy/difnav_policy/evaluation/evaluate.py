@@ -71,13 +71,13 @@ def simulator_params(dataset: Path, split: str, observation: dict, seed: int,
 
 
 def run_episodes(stack: Stack, episodes, split: str, timeout: float, progress: str,
-                 restart_simulator=None):
+                 restart_simulator=None, navigator: bool = True):
     """Runs each episode once through the graph; a dead simulator is restarted (and the episode
     retried once) when restart_simulator is given."""
     runner = EpisodeRunner(f"difnav_runner_{int(time.time() * 1000) % 100000}")
     runs, failures = [], []
     try:
-        runner.wait_ready(timeout=180.0, liveness=stack.check)
+        runner.wait_ready(timeout=180.0, liveness=stack.check, navigator=navigator)
         for episode in tqdm(episodes, desc=progress, unit="episode"):
             for attempt in range(2):
                 try:
@@ -88,7 +88,8 @@ def run_episodes(stack: Stack, episodes, split: str, timeout: float, progress: s
                     if attempt == 0 and restart_simulator is not None:
                         tqdm.write(f"episode {episode.episode_id}: {error}; restarting the simulator")
                         restart_simulator()
-                        runner.wait_ready(timeout=180.0, liveness=stack.check)
+                        runner.wait_ready(timeout=180.0, liveness=stack.check,
+                                          navigator=navigator)
                         continue
                     failures.append({"episode_id": episode.episode_id, "error": str(error)})
                     tqdm.write(f"episode {episode.episode_id} failed: {error}")

@@ -75,16 +75,21 @@ class EpisodeRunner:
             self.rclpy.spin_once(self.node, timeout_sec=0.05)
         return predicate()
 
-    def wait_ready(self, timeout: float = 120.0, liveness=None) -> None:
-        """Until the simulator serves /start_episode and a navigator listens to /instruction."""
-        ok = self.spin_until(lambda: self.start_client.service_is_ready()
-                             and self.instruction_pub.get_subscription_count() > 0,
-                             timeout, liveness)
-        if not ok:
+    def wait_ready(self, timeout: float = 120.0, liveness=None, navigator: bool = True) -> None:
+        """Until the simulator serves /start_episode and something listens to /instruction; with
+        navigator, until the navigator is up too (it is the one publishing candidate_waypoints),
+        so that the first instruction is not lost while its checkpoint loads."""
+        def ready():
+            return (self.start_client.service_is_ready()
+                    and self.instruction_pub.get_subscription_count() > 0
+                    and (not navigator or self.node.count_publishers("candidate_waypoints") > 0))
+
+        if not self.spin_until(ready, timeout, liveness):
             raise TimeoutError(
                 f"stack not ready after {timeout:.0f} s: start_episode service "
                 f"{'up' if self.start_client.service_is_ready() else 'missing'}, "
-                f"{self.instruction_pub.get_subscription_count()} instruction subscriber(s)")
+                f"{self.instruction_pub.get_subscription_count()} instruction subscriber(s), "
+                f"{self.node.count_publishers('candidate_waypoints')} navigator(s)")
 
     def run(self, episode_id: str = "", split: str = "", timeout: float = 600.0,
             liveness=None) -> EpisodeRun:

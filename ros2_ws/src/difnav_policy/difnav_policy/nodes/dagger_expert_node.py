@@ -19,7 +19,7 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import String
 
 from difnav_msgs.msg import DaggerDecision, EpisodeInfo, EpisodeResult, Panorama, StopDecision
@@ -41,6 +41,10 @@ TYPES = {
     "/stop": "difnav_msgs/msg/StopDecision",
     "/episode_result": "difnav_msgs/msg/EpisodeResult",
 }
+
+
+def stamp_ns(header) -> int:
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
 
 
 def describe(text):
@@ -96,6 +100,7 @@ class DaggerExpertNode(Node):
         self.writer = None
         self.episode = None
         self.in_episode = False
+        self.panorama_stamp = -1
         self.odometry = None
         self.step = 0
         self.pending = {}
@@ -136,6 +141,8 @@ class DaggerExpertNode(Node):
         self.close_bag("next episode started")
         self.episode, self.step, self.pending = msg, 0, {}
         self.in_episode = True
+        if self.expert_only and self.panorama_stamp >= stamp_ns(msg.header):
+            self.act_as_policy()  # the episode's first panorama came in before /episode
         name = f"{msg.split or 'episode'}_{msg.episode_id}_{time.strftime('%Y%m%d-%H%M%S')}_{os.getpid()}"
         try:
             self.writer = EpisodeBagWriter(self.bag_dir / name, storage=self.storage).open()
@@ -155,18 +162,23 @@ class DaggerExpertNode(Node):
     def on_panorama(self, data: bytes):
         self.record("/panorama", data)
         self.waiting_since = None
+        self.panorama_stamp = stamp_ns(deserialize_message(data, Panorama).header)
         if self.expert_only and self.in_episode:
-            # Stand in for the policy: an empty proposal (stop false) at the current pose.
-            stop = StopDecision(stop=False, predicted_distance=float("nan"),
-                                threshold=float("nan"))
-            stop.header.stamp = self.get_clock().now().to_msg()
-            key = self.key(stop.header)
-            self.pending[key] = {"stop": stop, "goal": None}
-            self.maybe_decide(key)
+            self.act_as_policy()
+
+    def act_as_policy(self):
+        """expert_only: stand in for the policy with an empty proposal (stop false)."""
+        stop = StopDecision(stop=False, predicted_distance=float("nan"), threshold=float("nan"))
+        stop.header.stamp = self.get_clock().now().to_msg()
+        key = self.key(stop.header)
+        self.pending[key] = {"stop": stop, "goal": None}
+        self.maybe_decide(key)
 
     def on_odometry(self, msg: Odometry):
         self.odometry = msg
         self.record("/odom", msg)
+        for key in [k for k, entry in self.pending.items() if not entry.get("asked")]:
+            self.maybe_decide(key)
 
     def on_instruction(self, msg: String):
         self.record("/instruction", msg)
@@ -201,10 +213,12 @@ class DaggerExpertNode(Node):
         stop = entry.get("stop")
         if stop is None or (not stop.stop and "goal" not in entry) or entry.get("asked"):
             return
-        if self.odometry is None or self.episode is None:
-            self.get_logger().warning("policy decision before odometry/episode: ignored")
+        if self.episode is None:
+            self.get_logger().warning("policy decision before any episode: ignored")
             self.pending.pop(key, None)
             return
+        if self.odometry is None or stamp_ns(self.odometry.header) < self.panorama_stamp:
+            return  # the odometry of the latest panorama is not in yet: on_odometry retries
         entry["asked"] = True
         goal = entry.get("goal")
         waypoint = (goal.pose.position.x, goal.pose.position.y, goal.pose.position.z) if goal else \

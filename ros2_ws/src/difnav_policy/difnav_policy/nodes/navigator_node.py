@@ -122,6 +122,8 @@ class NavigatorNode(Node):
             self.get_logger().warning("no odometry yet; waiting before deciding",
                                       throttle_duration_sec=5.0)
             return
+        if Time.from_msg(self.odometry.header.stamp) < Time.from_msg(panorama.header.stamp):
+            return  # the pose of this panorama is not in yet; on_odometry decides again
         try:
             rgb, depth, headings, _ = panorama_to_arrays(panorama)
             pose = pose_from_odometry(self.odometry)
