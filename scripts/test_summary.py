@@ -7,7 +7,7 @@ from pathlib import Path
 
 def main(dirs):
     totals = {"tests": 0, "failures": 0, "errors": 0, "skipped": 0}
-    files = sorted({p for d in dirs for p in Path(d).rglob("*.xml") if "pytest" in p.name
+    files = sorted({p.resolve() for d in dirs for p in Path(d).rglob("*.xml") if "pytest" in p.name
                     or p.parent.name == "test_results_all"})
     for path in files:
         try:

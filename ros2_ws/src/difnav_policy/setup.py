@@ -11,6 +11,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.json")),
         (f"share/{PACKAGE}/checkpoints", glob("checkpoints/*.pt") + glob("checkpoints/*.json")
          + glob("checkpoints/*.md")),
     ],
@@ -20,6 +21,7 @@ setup(
     maintainer_email="difnav@example.org",
     description="DifNav diffusion navigation policy",
     license="Apache-2.0",
+    tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "instruct = difnav_policy.nodes.instruct:main",

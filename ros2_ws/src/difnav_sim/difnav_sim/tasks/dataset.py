@@ -31,8 +31,11 @@ from .instructions import InstructionGenerator
 GENERATOR_VERSION = "1"
 SPLITS = ("train", "val_seen", "val_unseen")
 MANIFEST = "dataset.json"
-DEFAULT_CONFIG = dict(categories=["open_area", "narrow_space", "stairs"], scenes_per_category=2, unseen_scenes_per_category=1, episodes_per_scene=4,
-                      val_episodes_per_scene=2, seed=0, min_distance=4.0, max_distance=14.0)
+# The default dataset follows the paper's protocol: one scene per category, many training routes
+# in it, new routes in the same scene for val_seen; val_unseen adds a new scene per category.
+DEFAULT_CONFIG = dict(categories=["open_area", "narrow_space", "stairs"], scenes_per_category=1,
+                      unseen_scenes_per_category=1, episodes_per_scene=40,
+                      val_episodes_per_scene=8, seed=0, min_distance=4.0, max_distance=14.0)
 
 
 class RouteSamplingError(RuntimeError):
