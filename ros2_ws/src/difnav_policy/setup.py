@@ -27,6 +27,7 @@ setup(
             "instruct = difnav_policy.nodes.instruct:main",
             "navigator = difnav_policy.nodes.navigator_node:main",
             "dagger_expert = difnav_policy.nodes.dagger_expert_node:main",
+            "baseline = difnav_policy.nodes.baseline_node:main",
             "train = difnav_policy.training.train:main",
             "evaluate = difnav_policy.evaluation.evaluate:main",
             "dagger = difnav_policy.dagger.rounds:main",
