@@ -21,7 +21,7 @@ setup(
     maintainer_email="difnav@example.org",
     description="DifNav diffusion navigation policy",
     license="Apache-2.0",
-    tests_require=["pytest"],
+    extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [
             "instruct = difnav_policy.nodes.instruct:main",

@@ -16,7 +16,7 @@ setup(
     maintainer_email="difnav@example.org",
     description="VLN-CE simulator for the DifNav stack",
     license="Apache-2.0",
-    tests_require=["pytest"],
+    extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [
             "simulator = difnav_sim.nodes.simulator_node:main",

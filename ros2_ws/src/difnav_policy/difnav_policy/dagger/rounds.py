@@ -27,6 +27,7 @@ from difnav_policy.evaluation import report
 from difnav_policy.evaluation.evaluate import (checkpoint_observation, evaluate, run_episodes,
                                                select_episodes, simulator_params)
 from difnav_policy.evaluation.stack import Stack
+from difnav_policy.training.train import load_config
 
 
 def collect(dataset: Path, split: str, episode_ids, bag_dir: Path, alpha: float,
@@ -36,8 +37,8 @@ def collect(dataset: Path, split: str, episode_ids, bag_dir: Path, alpha: float,
     if checkpoint is None and alpha != 1.0:
         raise ValueError("without a checkpoint only expert demonstrations (alpha 1) can be recorded")
     if observation is None:
-        observation = checkpoint_observation(checkpoint) if checkpoint else {
-            "num_views": 12, "height": 128, "width": 128, "max_depth": 10.0, "oracle_radius": 0.5}
+        observation = checkpoint_observation(checkpoint) if checkpoint else \
+            config_observation(load_config("cpu"))
     _, episodes = select_episodes(dataset, split, None, None, episode_ids)
     bag_dir.mkdir(parents=True, exist_ok=True)
     with Stack(out_dir / "logs") as stack:
@@ -61,6 +62,12 @@ def collect(dataset: Path, split: str, episode_ids, bag_dir: Path, alpha: float,
                                       navigator=checkpoint is not None)
         wall = time.monotonic() - began
     return runs, failures, wall
+
+
+def config_observation(config) -> dict:
+    """The observation a policy config expects, for recording demonstrations before training."""
+    return {"num_views": config.num_views, "height": config.rgb_hw[0], "width": config.rgb_hw[1],
+            "max_depth": config.max_depth, "oracle_radius": config.waypoint_spacing}
 
 
 def bag_size_mb(bag_dir: Path) -> float:
@@ -183,6 +190,9 @@ def parse_args(argv):
     c.add_argument("--alpha", type=float, default=1.0)
     c.add_argument("--checkpoint", type=Path, default=None)
     c.add_argument("--storage", default="mcap", choices=("mcap", "sqlite3"))
+    c.add_argument("--config", default="cpu",
+                   help="policy config (preset or JSON) whose observation (views, resolution, "
+                        "waypoint spacing) the demonstrations are recorded with")
 
     for name in ("run", "pipeline"):
         r = sub.add_parser(name, help="DAgger rounds" if name == "run" else
@@ -215,9 +225,11 @@ def main(argv=None):
         args.dataset = Path(ensure_default_dataset())
     if args.command == "collect":
         _, episodes = select_episodes(args.dataset, args.split, None, args.episodes)
+        observation = None if args.checkpoint else config_observation(load_config(args.config))
         runs, failures, wall = collect(args.dataset, args.split, [e.episode_id for e in episodes],
                                        args.out, args.alpha, args.checkpoint, args.out.parent,
-                                       seed=args.seed, storage=args.storage)
+                                       seed=args.seed, observation=observation,
+                                       storage=args.storage)
         print(f"{len(runs)} episodes recorded in {args.out} ({len(failures)} failed), "
               f"{3600 * len(runs) / max(wall, 1e-9):.0f} episodes/h, "
               f"{bag_size_mb(args.out) / max(len(runs), 1):.1f} MB per bag")
@@ -233,7 +245,7 @@ def main(argv=None):
     if not state.data.get("demos_done"):
         _, episodes = select_episodes(args.dataset, args.split, None, args.demo_episodes)
         collect(args.dataset, args.split, [e.episode_id for e in episodes], demos, 1.0, None,
-                out / "expert", seed=args.seed)
+                out / "expert", seed=args.seed, observation=config_observation(load_config(args.config)))
         state.data["demos_done"] = True
         state.save()
     bc = out / "bc.pt"

@@ -1,7 +1,8 @@
 """`ros2 run difnav_policy evaluate`: a checkpoint over an episode split, through the real ROS graph.
 
 The simulator and the navigator run as separate processes; this process starts each episode,
-sends its instruction and collects the simulator's EpisodeResult. Writes episodes.json/.csv,
+sends its instruction and collects the simulator's EpisodeResult. `--agent oracle|random|forward`
+evaluates a bound instead (the `baseline` node in the navigator's place, no checkpoint). Writes episodes.json/.csv,
 summary.json/.md (TL, NE, OSR, SR, SPL, nDTW, SDTW, collisions per scene category) and top-down
 PNGs of trajectories with the reference path and the diffusion samples of every decision.
 """
@@ -17,6 +18,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from difnav_policy.baselines.bounds import KINDS as BOUNDS
 from difnav_policy.evaluation import report
 from difnav_policy.evaluation.runner import EpisodeRunner
 from difnav_policy.evaluation.stack import Stack
@@ -62,6 +64,34 @@ def checkpoint_observation(checkpoint: Path) -> dict:
             "max_depth": config.max_depth, "oracle_radius": config.waypoint_spacing}
 
 
+AGENTS = ("difnav", *BOUNDS)
+BOUND_VIEW_SIZE = 64  # the bounds ignore the images: small views only make episodes faster
+
+
+def bound_observation(width: int | None = None, height: int | None = None) -> dict:
+    """The observation a bound is evaluated with: 12 views of width x height (default 64 x 64)."""
+    width, height = width or BOUND_VIEW_SIZE, height or BOUND_VIEW_SIZE
+    if width < 1 or height < 1:
+        raise ValueError(f"view size must be positive, got {width}x{height}")
+    return {"num_views": 12, "height": height, "width": width, "max_depth": 10.0,
+            "oracle_radius": 0.5}
+
+
+def agent_observation(agent: str, checkpoint: Path | None, width: int | None = None,
+                      height: int | None = None) -> dict:
+    if agent not in AGENTS:
+        raise ValueError(f"unknown agent '{agent}'; expected one of {', '.join(AGENTS)}")
+    if agent != "difnav":
+        return bound_observation(width, height)
+    if checkpoint is None:
+        raise ValueError("agent 'difnav' needs a checkpoint")
+    observation = checkpoint_observation(checkpoint)
+    for name, value in (("width", width), ("height", height)):
+        if value and value != observation[name]:
+            raise ValueError(f"{checkpoint} expects views of {name} {observation[name]}, got {value}")
+    return observation
+
+
 def simulator_params(dataset: Path, split: str, observation: dict, seed: int,
                      max_steps: int) -> dict:
     return {"dataset": str(dataset), "split": split, "auto_start": False,
@@ -101,24 +131,36 @@ def run_episodes(stack: Stack, episodes, split: str, timeout: float, progress: s
 
 def evaluate(checkpoint: Path, dataset: Path, split: str, out_dir: Path, per_category=None,
              limit=None, episode_ids=None, plots: int = 6, seed: int = 0, num_samples: int = 8,
-             max_steps: int = 0, timeout: float = 600.0, navigator_params=None) -> dict:
+             max_steps: int = 0, timeout: float = 600.0, navigator_params=None,
+             agent: str = "difnav", width: int | None = None, height: int | None = None) -> dict:
+    """agent: "difnav" (the navigator with checkpoint) or a bound ("oracle", "random", "forward":
+    the baseline node, checkpoint unused, views width x height, default 64 x 64).
+    navigator_params go to the agent's node."""
+    observation = agent_observation(agent, checkpoint, width, height)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     r2r, episodes = select_episodes(dataset, split, per_category, limit, episode_ids)
-    observation = checkpoint_observation(checkpoint)
     began = time.monotonic()
     with Stack(out_dir / "logs") as stack:
         stack.start("simulator", "difnav_sim", "simulator",
                     params=simulator_params(dataset, split, observation, seed, max_steps))
-        stack.start("navigator", "difnav_policy", "navigator",
-                    params={"checkpoint": str(checkpoint), "num_samples": num_samples,
-                            "seed": seed, **(navigator_params or {})})
-        runs, failures = run_episodes(stack, episodes, split, timeout, f"evaluate {split}")
+        if agent == "difnav":
+            stack.start("navigator", "difnav_policy", "navigator",
+                        params={"checkpoint": str(checkpoint), "num_samples": num_samples,
+                                "seed": seed, **(navigator_params or {})})
+        else:
+            stack.start("baseline", "difnav_policy", "baseline",
+                        params={"kind": agent, "seed": seed,
+                                "waypoint_spacing": float(observation["oracle_radius"]),
+                                **(navigator_params or {})})
+        runs, failures = run_episodes(stack, episodes, split, timeout,
+                                      f"evaluate {agent} {split}")
     wall = time.monotonic() - began
     rows = report.episode_rows(runs)
     summary = report.summarise(rows)
     report.write_results(out_dir, rows, summary, {
-        "checkpoint": str(checkpoint), "dataset": str(dataset), "split": split,
+        "agent": agent, "checkpoint": str(checkpoint) if agent == "difnav" else None,
+        "dataset": str(dataset), "split": split, "observation": observation,
         "failures": failures, "wall_time_s": wall,
         "episodes_per_hour": 3600.0 * len(runs) / wall if wall > 0 else 0.0})
     plot_runs(runs[:plots], r2r, out_dir)
@@ -142,7 +184,14 @@ def parse_args(argv):
 
     parser = argparse.ArgumentParser(prog="ros2 run difnav_policy evaluate", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--agent", choices=AGENTS, default="difnav",
+                        help="difnav: the navigator with --checkpoint; oracle, random, forward: "
+                             "the bounds (the baseline node, no checkpoint)")
     parser.add_argument("--checkpoint", type=Path, default=default_checkpoint_path())
+    parser.add_argument("--width", type=int, default=None,
+                        help="view width [px]: the checkpoint's for difnav, 64 for the bounds")
+    parser.add_argument("--height", type=int, default=None,
+                        help="view height [px]: the checkpoint's for difnav, 64 for the bounds")
     parser.add_argument("--dataset", type=Path, default=None,
                         help="dataset directory or split file (default: the procedural default)")
     parser.add_argument("--split", default="val_seen")
@@ -162,8 +211,13 @@ def parse_args(argv):
 
 def main(argv=None):
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    if not args.checkpoint.exists():
+    if args.agent == "difnav" and not args.checkpoint.exists():
         print(f"evaluate: checkpoint {args.checkpoint} does not exist", file=sys.stderr)
+        return 2
+    try:
+        agent_observation(args.agent, args.checkpoint, args.width, args.height)
+    except ValueError as error:
+        print(f"evaluate: {error}", file=sys.stderr)
         return 2
     dataset = args.dataset
     if dataset is None:
@@ -171,7 +225,8 @@ def main(argv=None):
         dataset = Path(ensure_default_dataset())
     summary = evaluate(args.checkpoint, dataset, args.split, args.out, args.per_category,
                        args.episodes, args.episode_ids, args.plots, args.seed, args.num_samples,
-                       args.max_steps, args.timeout)
+                       args.max_steps, args.timeout, agent=args.agent, width=args.width,
+                       height=args.height)
     print(report.markdown_table(summary))
     print(f"results in {args.out}/ (episodes.csv, summary.md, episode_*.png)")
     return 0
