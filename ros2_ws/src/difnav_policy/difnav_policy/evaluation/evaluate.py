@@ -70,7 +70,8 @@ BOUND_VIEW_SIZE = 64  # the bounds ignore the images: small views only make epis
 
 def bound_observation(width: int | None = None, height: int | None = None) -> dict:
     """The observation a bound is evaluated with: 12 views of width x height (default 64 x 64)."""
-    width, height = width or BOUND_VIEW_SIZE, height or BOUND_VIEW_SIZE
+    width = BOUND_VIEW_SIZE if width is None else width
+    height = BOUND_VIEW_SIZE if height is None else height
     if width < 1 or height < 1:
         raise ValueError(f"view size must be positive, got {width}x{height}")
     return {"num_views": 12, "height": height, "width": width, "max_depth": 10.0,
@@ -87,7 +88,7 @@ def agent_observation(agent: str, checkpoint: Path | None, width: int | None = N
         raise ValueError("agent 'difnav' needs a checkpoint")
     observation = checkpoint_observation(checkpoint)
     for name, value in (("width", width), ("height", height)):
-        if value and value != observation[name]:
+        if value is not None and value != observation[name]:
             raise ValueError(f"{checkpoint} expects views of {name} {observation[name]}, got {value}")
     return observation
 
