@@ -87,11 +87,12 @@ class RoundState:
 
 
 def train_round(bag_dirs, out: Path, init: Path | None, config: str, steps: int, seed: int,
-                device: str) -> Path:
+                device: str, num_threads: int | None = None) -> Path:
     from difnav_policy.training.train import train
 
     return Path(train(config=config, bag_dirs=[str(d) for d in bag_dirs], out=str(out),
-                      init=str(init) if init else None, steps=steps, seed=seed, device=device))
+                      init=str(init) if init else None, steps=steps, seed=seed, device=device,
+                      num_threads=num_threads))
 
 
 def run_rounds(args) -> Path:
@@ -105,9 +106,9 @@ def run_rounds(args) -> Path:
     bag_dirs = [Path(d) for d in args.bags]
     checkpoint = Path(args.init)
     done = {r["round"]: r for r in state.data["rounds"]}
-    if 0 not in done and args.eval_episodes:
+    if 0 not in done and args.eval_per_category:
         summary = evaluate(checkpoint, args.dataset, args.eval_split, out / "round_0" / "eval",
-                           limit=args.eval_episodes, plots=2, seed=args.seed)
+                           per_category=args.eval_per_category, plots=2, seed=args.seed)
         state.data["rounds"].append({"round": 0, "alpha": None, "checkpoint": str(checkpoint),
                                      "eval": summary["all"]})
         state.save()
@@ -125,16 +126,17 @@ def run_rounds(args) -> Path:
         runs, failures, wall = collect(args.dataset, args.split, ids, round_dir / "bags", alpha,
                                        checkpoint, round_dir, seed=args.seed + r)
         new_checkpoint = train_round(bag_dirs, round_dir / "checkpoint.pt", checkpoint,
-                                     args.config, args.steps, args.seed + r, args.device)
+                                     args.config, args.steps, args.seed + r, args.device,
+                                     args.num_threads)
         entry = {"round": r, "alpha": alpha, "checkpoint": str(new_checkpoint),
                  "episodes": len(runs), "failures": failures,
                  "episodes_per_hour": 3600.0 * len(runs) / wall if wall else 0.0,
                  "bag_mb_per_episode": bag_size_mb(round_dir / "bags") / max(len(runs), 1),
                  "train_rollout": report.summarise(report.episode_rows(runs))["all"] if runs else {}}
-        if args.eval_episodes:
+        if args.eval_per_category:
             entry["eval"] = evaluate(new_checkpoint, args.dataset, args.eval_split,
-                                     round_dir / "eval", limit=args.eval_episodes, plots=2,
-                                     seed=args.seed)["all"]
+                                     round_dir / "eval", per_category=args.eval_per_category,
+                                     plots=2, seed=args.seed)["all"]
         state.data["rounds"].append(entry)
         state.save()
         checkpoint = new_checkpoint
@@ -207,7 +209,10 @@ def parse_args(argv):
         r.add_argument("--steps", type=int, default=2000, help="fine-tuning steps per round")
         r.add_argument("--device", default="cpu")
         r.add_argument("--eval-split", default="val_seen")
-        r.add_argument("--eval-episodes", type=int, default=12)
+        r.add_argument("--eval-per-category", type=int, default=4,
+                       help="held-out episodes per scene category evaluated after each round (0: none)")
+        r.add_argument("--num-threads", type=int, default=None,
+                       help="torch CPU threads for fine-tuning (1 is fastest on a busy machine)")
         if name == "run":
             r.add_argument("--init", type=Path, required=True, help="BC checkpoint")
             r.add_argument("--bags", nargs="*", default=[], help="earlier bags to aggregate")
@@ -250,16 +255,18 @@ def main(argv=None):
         state.save()
     bc = out / "bc.pt"
     if not bc.exists():
-        train_round([demos], bc, None, args.config, args.bc_steps, args.seed, args.device)
+        train_round([demos], bc, None, args.config, args.bc_steps, args.seed, args.device,
+                    args.num_threads)
     args.init, args.bags = bc, [str(demos)]
     args.out = out / "dagger"
     last = run_rounds(args)
     final = out / "final.pt"
     if not final.exists():
         round_bags = [demos] + [out / "dagger" / f"round_{r}" / "bags" for r in range(1, args.rounds + 1)]
-        train_round(round_bags, final, last, args.config, args.final_steps, args.seed, args.device)
+        train_round(round_bags, final, last, args.config, args.final_steps, args.seed, args.device,
+                    args.num_threads)
     summary = evaluate(final, args.dataset, args.eval_split, out / "final_eval",
-                       limit=args.eval_episodes, seed=args.seed)
+                       per_category=args.eval_per_category, seed=args.seed)
     print(report.markdown_table(summary))
     print(f"final checkpoint: {final}")
     return 0
