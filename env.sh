@@ -3,6 +3,9 @@
 #  - with a full ROS 2 Jazzy install (/opt/ros/jazzy), the real ROS CLI;
 #  - on the wheels-only setup (`make setup`), the project's virtual environment and, since no
 #    ros2cli exists there, the project's minimal `ros2` command (run, pkg prefix, pkg executables).
+# colcon's setup scripts read unset variables: tolerate a caller's `set -u` while sourcing them.
+case $- in *u*) _difnav_nounset=1; set +u ;; *) _difnav_nounset= ;; esac
+
 if [ -n "${BASH_SOURCE[0]:-}" ]; then _difnav_env="${BASH_SOURCE[0]}"; else _difnav_env="${(%):-%x}"; fi
 DIFNAV_ROOT="$(cd "$(dirname "$_difnav_env")" && pwd)"
 export DIFNAV_ROOT
@@ -42,3 +45,5 @@ if ! command -v ros2 >/dev/null 2>&1 || [ "$(command -v ros2)" = "$DIFNAV_ROOT/t
 fi
 
 export DIFNAV_DATA_DIR="${DIFNAV_DATA_DIR:-$DIFNAV_ROOT/data}"
+if [ -n "$_difnav_nounset" ]; then set -u; fi
+unset _difnav_nounset

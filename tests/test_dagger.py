@@ -93,3 +93,39 @@ def test_bags_round_trip_into_the_training_dataset(tiny_dataset, tmp_path):
     # Every target is an expert waypoint at most the oracle radius away, in the agent frame.
     for sample in samples:
         assert (sample.action ** 2).sum(-1).max() ** 0.5 <= 0.5 + 1e-3
+
+
+def test_simulator_death_mid_episode_is_survived(tiny_dataset, tmp_path):
+    """The simulator is killed during an episode: the expert closes that bag, the orchestrator
+    restarts the simulator and runs the episode again; every bag stays readable."""
+    import threading
+
+    from difnav_policy.evaluation.evaluate import run_episodes
+
+    _, episodes = select_episodes(tiny_dataset, "train", None, 2)
+    bag_dir = tmp_path / "bags"
+    with Stack(tmp_path / "logs") as stack:
+        stack.start("simulator", "difnav_sim", "simulator", params={
+            "dataset": str(tiny_dataset), "split": "train", "auto_start": False, "width": 32,
+            "height": 32, "max_steps": 60})
+        stack.start("dagger_expert", "difnav_policy", "dagger_expert", params={
+            "alpha": 1.0, "expert_only": True, "bag_dir": str(bag_dir), "watchdog": 2.0})
+
+        def kill_during_second_episode():
+            if wait_for(lambda: len(list_episode_bags(bag_dir)) >= 1 and any(
+                    p.name.endswith(".partial") for p in bag_dir.iterdir()), 120, interval=0.002):
+                simulator = stack.processes["simulator"]
+                os.killpg(simulator.process.pid, signal.SIGKILL)
+
+        killer = threading.Thread(target=kill_during_second_episode, daemon=True)
+        killer.start()
+        runs, failures = run_episodes(stack, episodes, "train", 120, "faults",
+                                      lambda: stack.processes["simulator"].restart(),
+                                      navigator=False)
+        killer.join(5)
+    assert stack.processes["simulator"].restarts == 1
+    assert not failures and [r.episode_id for r in runs] == [e.episode_id for e in episodes]
+    assert all(r.result["success"] for r in runs)
+    records = [read_episode_bag(b) for b in list_episode_bags(bag_dir)]
+    assert len(records) == 3, "the interrupted episode's bag is closed and kept"
+    assert sum(r.result is None for r in records) == 1

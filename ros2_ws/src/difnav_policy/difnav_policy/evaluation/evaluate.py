@@ -119,6 +119,7 @@ def run_episodes(stack: Stack, episodes, split: str, timeout: float, progress: s
                     if attempt == 0 and restart_simulator is not None:
                         tqdm.write(f"episode {episode.episode_id}: {error}; restarting the simulator")
                         restart_simulator()
+                        runner.reconnect()
                         runner.wait_ready(timeout=180.0, liveness=stack.check,
                                           navigator=navigator)
                         continue

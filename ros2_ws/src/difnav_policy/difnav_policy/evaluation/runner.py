@@ -65,6 +65,12 @@ class EpisodeRunner:
                                       lambda m: self.samples.append(_points([p.position for p in m.poses])),
                                       COMMAND_QOS)
 
+    def reconnect(self) -> None:
+        """A fresh /start_episode client, after the simulator was restarted (a client that talked
+        to the dead server may never get the new server's responses)."""
+        self.node.destroy_client(self.start_client)
+        self.start_client = self.node.create_client(self.StartEpisode, "start_episode")
+
     def spin_until(self, predicate, timeout: float, liveness=None) -> bool:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
@@ -96,8 +102,14 @@ class EpisodeRunner:
         began = time.monotonic()
         self.results.clear()
         request = self.StartEpisode.Request(episode_id=str(episode_id), split=split)
-        future = self.start_client.call_async(request)
-        if not self.spin_until(future.done, 60.0, liveness):
+        # A request sent before a (re)started simulator's service matched this client is lost
+        # without an error, so an unanswered request is sent again.
+        for _ in range(12):
+            future = self.start_client.call_async(request)
+            if self.spin_until(future.done, 5.0, liveness):
+                break
+            self.start_client.remove_pending_request(future)
+        else:
             raise TimeoutError(f"start_episode {episode_id!r} got no answer in 60 s")
         response = future.result()
         if not response.success:
