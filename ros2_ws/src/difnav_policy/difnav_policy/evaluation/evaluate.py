@@ -10,7 +10,6 @@ PNGs of trajectories with the reference path and the diffusion samples of every 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from collections import defaultdict

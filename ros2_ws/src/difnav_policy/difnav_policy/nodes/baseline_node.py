@@ -8,24 +8,21 @@ its own stop and on /episode_result. The oracle kind asks /oracle_waypoint at ev
 The decision rules are difnav_policy.baselines.bounds.
 """
 
-import math
 import sys
 import time
 
-import rclpy
-from geometry_msgs.msg import Pose, PoseArray, PoseStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.time import Time
 from std_msgs.msg import String
 
-from difnav_msgs.msg import EpisodeResult, Panorama, StopDecision
+from difnav_msgs.msg import EpisodeResult, Panorama
 from difnav_msgs.srv import OracleWaypoint
 from difnav_policy.baselines.bounds import KINDS, OracleAnswer, OracleFailedError, make_rule
-from difnav_policy.nodes.conversions import pose_from_odometry, set_yaw
+from difnav_policy.nodes.conversions import pose_from_odometry
+from difnav_policy.nodes.outputs import DecisionPublishers, run_node
 from difnav_policy.nodes.qos import COMMAND_QOS, ODOM_QOS, PANORAMA_QOS, PANORAMA_SENSOR_QOS
 
 ORACLE_ATTEMPTS = 3
@@ -81,9 +78,7 @@ class BaselineNode(Node):
         if not self.oracle_timeout > 0:
             raise ValueError(f"parameter 'oracle_timeout' must be > 0, got {self.oracle_timeout}")
 
-        self.goal_pub = self.create_publisher(PoseStamped, "waypoint_goal", COMMAND_QOS)
-        self.stop_pub = self.create_publisher(StopDecision, "stop", COMMAND_QOS)
-        self.samples_pub = self.create_publisher(PoseArray, "candidate_waypoints", COMMAND_QOS)
+        self.outputs = DecisionPublishers(self)
         qos = PANORAMA_SENSOR_QOS if self.get_parameter("sensor_qos").value else PANORAMA_QOS
         self.create_subscription(Panorama, "panorama", self.on_panorama, qos)
         self.create_subscription(Odometry, "odom", self.on_odometry, ODOM_QOS)
@@ -210,61 +205,25 @@ class BaselineNode(Node):
         counts as this agent's failure) instead of stalling the evaluation."""
         self.pending = None
         self.get_logger().error(f"{why}; stopping the episode")
-        stop = StopDecision(stop=True, predicted_distance=math.nan, threshold=math.nan)
-        stop.header.stamp = self.get_clock().now().to_msg()
-        stop.header.frame_id = self.odometry.header.frame_id or "odom"
-        self.stop_pub.publish(stop)
+        self.outputs.publish(pose_from_odometry(self.odometry), self.odometry.header.frame_id or "odom",
+                             stop=True)
         self.active = False
 
     # ------------------------------------------------------------------------------ output
     def publish(self, decision, pose):
-        frame = self.odometry.header.frame_id or "odom"
-        now = self.get_clock().now().to_msg()
         self.decisions += 1
-
-        samples = PoseArray()
-        samples.header.stamp, samples.header.frame_id = now, frame
-        for x, y, z in decision.samples_world:
-            sample = Pose()
-            sample.position.x, sample.position.y, sample.position.z = float(x), float(y), float(z)
-            set_yaw(sample.orientation, math.atan2(y - pose[1], x - pose[0]))
-            samples.poses.append(sample)
-        self.samples_pub.publish(samples)
-
-        stop = StopDecision(stop=bool(decision.stop),
-                            predicted_distance=float(decision.predicted_distance),
-                            threshold=math.nan)
-        stop.header.stamp, stop.header.frame_id = now, frame
-        self.stop_pub.publish(stop)
+        self.outputs.publish(pose, self.odometry.header.frame_id or "odom", decision.stop,
+                             decision.waypoint_world, decision.samples_world,
+                             decision.predicted_distance)
         if decision.stop:
             self.active = False
             self.get_logger().info(f"stop after {self.decisions} decisions")
-            return
-        goal = PoseStamped()
-        goal.header.stamp, goal.header.frame_id = now, frame
-        x, y, z = (float(v) for v in decision.waypoint_world)
-        goal.pose.position.x, goal.pose.position.y, goal.pose.position.z = x, y, z
-        set_yaw(goal.pose.orientation, math.atan2(y - pose[1], x - pose[0]))
-        self.goal_pub.publish(goal)
-        self.get_logger().info(f"decision {self.decisions}: goal", throttle_duration_sec=1.0)
+        else:
+            self.get_logger().info(f"decision {self.decisions}: goal", throttle_duration_sec=1.0)
 
 
 def main(argv=None):
-    rclpy.init(args=argv)
-    try:
-        node = BaselineNode()
-    except (ValueError, ParameterException) as error:
-        print(f"baseline: cannot start: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(BaselineNode, "baseline", (ValueError, ParameterException))
 
 
 if __name__ == "__main__":

@@ -13,11 +13,9 @@ import sys
 import time
 from pathlib import Path
 
-import rclpy
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import String
@@ -25,22 +23,12 @@ from std_msgs.msg import String
 from difnav_msgs.msg import DaggerDecision, EpisodeInfo, EpisodeResult, Panorama, StopDecision
 from difnav_msgs.srv import OracleWaypoint
 from difnav_policy.dagger.mixing import Action, DaggerMixer
-from difnav_policy.data.bags import EpisodeBagWriter
+from difnav_policy.data.bags import EPISODE_TOPICS, EpisodeBagWriter
 from difnav_policy.nodes.conversions import pose_from_odometry, set_yaw
+from difnav_policy.nodes.outputs import run_node
 from difnav_policy.nodes.qos import COMMAND_QOS, EPISODE_QOS, ODOM_QOS, PANORAMA_QOS
 
-TYPES = {
-    "/episode": "difnav_msgs/msg/EpisodeInfo",
-    "/instruction": "std_msgs/msg/String",
-    "/panorama": "difnav_msgs/msg/Panorama",
-    "/odom": "nav_msgs/msg/Odometry",
-    "/dagger/decision": "difnav_msgs/msg/DaggerDecision",
-    "/policy/waypoint_goal": "geometry_msgs/msg/PoseStamped",
-    "/policy/stop": "difnav_msgs/msg/StopDecision",
-    "/waypoint_goal": "geometry_msgs/msg/PoseStamped",
-    "/stop": "difnav_msgs/msg/StopDecision",
-    "/episode_result": "difnav_msgs/msg/EpisodeResult",
-}
+TYPES = EPISODE_TOPICS
 
 
 def stamp_ns(header) -> int:
@@ -306,22 +294,8 @@ class DaggerExpertNode(Node):
 
 
 def main(argv=None):
-    rclpy.init(args=argv)
-    try:
-        node = DaggerExpertNode()
-    except (ValueError, OSError) as error:
-        print(f"dagger_expert: cannot start: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.close_bag("shutdown")
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(DaggerExpertNode, "dagger_expert", (ValueError, OSError),
+                    on_exit=lambda node: node.close_bag("shutdown"))
 
 
 if __name__ == "__main__":

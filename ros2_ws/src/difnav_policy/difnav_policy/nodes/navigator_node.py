@@ -7,23 +7,20 @@ instruction resets the history and starts a new episode; after a stop the node w
 next instruction. All names are remappable. The decision logic is difnav_policy.agent.
 """
 
-import math
 import sys
 
-import rclpy
-from geometry_msgs.msg import Pose, PoseArray, PoseStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.time import Time
 from std_msgs.msg import String
 
-from difnav_msgs.msg import EpisodeResult, Panorama, StopDecision
+from difnav_msgs.msg import EpisodeResult, Panorama
 from difnav_policy.agent import InvalidObservationError, NavigatorAgent
 from difnav_policy.checkpoint import CheckpointError, load_checkpoint
 from difnav_policy.nodes.conversions import (InvalidPanoramaError, panorama_to_arrays,
-                                             pose_from_odometry, set_yaw)
+                                             pose_from_odometry)
+from difnav_policy.nodes.outputs import DecisionPublishers, run_node
 from difnav_policy.resources import default_checkpoint_path
 from difnav_policy.nodes.qos import COMMAND_QOS, ODOM_QOS, PANORAMA_QOS, PANORAMA_SENSOR_QOS
 
@@ -56,9 +53,7 @@ class NavigatorNode(Node):
         self.get_logger().info(f"loaded checkpoint {path} ({extra.get('description', 'DifNav')}) "
                                f"on {device}")
 
-        self.goal_pub = self.create_publisher(PoseStamped, "waypoint_goal", COMMAND_QOS)
-        self.stop_pub = self.create_publisher(StopDecision, "stop", COMMAND_QOS)
-        self.samples_pub = self.create_publisher(PoseArray, "candidate_waypoints", COMMAND_QOS)
+        self.outputs = DecisionPublishers(self)
         qos = PANORAMA_SENSOR_QOS if self.get_parameter("sensor_qos").value else PANORAMA_QOS
         self.create_subscription(Panorama, "panorama", self.on_panorama, qos)
         self.create_subscription(Odometry, "odom", self.on_odometry, ODOM_QOS)
@@ -137,56 +132,21 @@ class NavigatorNode(Node):
         self.publish(decision, pose)
 
     def publish(self, decision, pose):
-        frame = self.odometry.header.frame_id or "odom"
-        now = self.get_clock().now().to_msg()
-
-        samples = PoseArray()
-        samples.header.stamp, samples.header.frame_id = now, frame
-        for x, y, z in decision.samples_world:
-            sample = Pose()
-            sample.position.x, sample.position.y, sample.position.z = float(x), float(y), float(z)
-            set_yaw(sample.orientation, math.atan2(y - pose[1], x - pose[0]))
-            samples.poses.append(sample)
-        self.samples_pub.publish(samples)
-
-        stop = StopDecision(stop=bool(decision.stop),
-                            predicted_distance=float(decision.predicted_distance),
-                            threshold=float(decision.threshold))
-        stop.header.stamp, stop.header.frame_id = now, frame
-        self.stop_pub.publish(stop)
+        self.outputs.publish(pose, self.odometry.header.frame_id or "odom", decision.stop,
+                             decision.waypoint_world, decision.samples_world,
+                             decision.predicted_distance, decision.threshold)
         if decision.stop:
             self.active = False
             self.get_logger().info(f"stop after {self.decisions} decisions "
                                    f"(predicted {decision.predicted_distance:.3f} < "
                                    f"{decision.threshold:.3f})")
-        else:
-            goal = PoseStamped()
-            goal.header.stamp, goal.header.frame_id = now, frame
-            x, y, z = map(float, decision.waypoint_world)
-            goal.pose.position.x, goal.pose.position.y, goal.pose.position.z = x, y, z
-            set_yaw(goal.pose.orientation, math.atan2(y - pose[1], x - pose[0]))
-            self.goal_pub.publish(goal)
         self.get_logger().info(
             f"decision {self.decisions}: {'STOP' if decision.stop else 'goal'} "
             f"latency {decision.latency_s * 1000:.0f} ms", throttle_duration_sec=1.0)
 
 
 def main(argv=None):
-    rclpy.init(args=argv)
-    try:
-        node = NavigatorNode()
-    except CheckpointError as error:
-        print(f"navigator: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(NavigatorNode, "navigator", (CheckpointError, ValueError))
 
 
 if __name__ == "__main__":
