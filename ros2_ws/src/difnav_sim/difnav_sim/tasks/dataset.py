@@ -1,4 +1,4 @@
-"""Generate an R2R-CE dataset on procedural scenes: scenes, routes, instructions and splits.
+"""Generate an R2R-CE dataset on procedural scenes (or one user mesh): scenes, routes, instructions, splits.
 
 Layout of a dataset directory::
 
@@ -122,6 +122,25 @@ def sample_routes(floor, rng: np.random.Generator, count: int, min_distance: flo
     return routes
 
 
+def _routes_or_raise(floor, rng, count, min_distance, max_distance, where: str, levels=(), between_floors=0.0,
+                     annotations=None) -> list[Route]:
+    routes = sample_routes(floor, rng, count, min_distance, max_distance, levels, between_floors,
+                           annotations=annotations)
+    if not routes:
+        raise RouteSamplingError(f"{where}: no route with geodesic distance in [{min_distance}, {max_distance}] m")
+    return routes
+
+
+def _save_splits(out: Path, split_episodes: dict[str, list[Episode]]) -> Vocabulary:
+    """One vocabulary over all splits; each split's R2R-CE file (+ gt) under out/episodes/."""
+    vocab = Vocabulary.from_texts(e.instruction for episodes in split_episodes.values() for e in episodes)
+    for split, episodes in split_episodes.items():
+        for episode in episodes:
+            episode.instruction_tokens = vocab.encode(episode.instruction)
+        save_r2r(R2RDataset(episodes, vocab), split_path(out, split))
+    return vocab
+
+
 def _start_yaw(rng: np.random.Generator, path: np.ndarray, facing_away: float) -> float:
     """Uniformly random, or with probability facing_away turned away from the route's first leg."""
     if rng.random() < facing_away:
@@ -137,13 +156,58 @@ class _Counter:
         self.trajectory = 0
 
 
+def _describable(annotations) -> bool:
+    """Annotations with rooms or objects to name; without them routes are told by their geometry."""
+    return annotations is not None and bool(getattr(annotations, "rooms", None) or getattr(annotations, "objects", None))
+
+
+def geometric_instructions(route, start_yaw: float, rng: np.random.Generator, n: int = 1) -> list[str]:
+    """Instructions for a route in a scene without annotations: legs, turns and stairs, with metres.
+
+    RouteDescriber finds the turns and stairs; every leg between them is said with its length,
+    since there are no rooms or objects to say where to stop. Phrasing varies with rng.
+    """
+    from .instructions import STAIRS, STOP_PLAIN, STRAIGHT, TURN, RouteDescriber
+
+    def say(options):
+        return options[int(rng.integers(len(options)))]
+
+    points = np.asarray(route, dtype=np.float64)
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    events = [e for e in RouteDescriber().describe(points, None, start_yaw).events if e.kind in ("turn", "stairs")]
+    texts = []
+    for _ in range(n):
+        clauses, walked = [], 0.0
+        for e in events:
+            if arc[e.index] - walked >= 0.75:
+                clauses.append(f"{say(STRAIGHT)} for about {_metres_words(arc[e.index] - walked)}")
+            clauses.append(say(TURN[e.direction] if e.kind == "turn" else STAIRS[e.direction]))
+            walked = arc[max(e.index, e.end)]
+        if arc[-1] - walked >= 0.75:
+            clauses.append(f"{say(STRAIGHT)} for about {_metres_words(arc[-1] - walked)}")
+        clauses.append(say(STOP_PLAIN))
+        text = ", ".join(clauses[:-1]) + (" and " if len(clauses) > 1 else "") + clauses[-1]
+        texts.append(text[0].upper() + text[1:] + ".")
+    return texts
+
+
+def _metres_words(distance: float) -> str:
+    n = max(1, int(round(distance)))
+    return "one meter" if n == 1 else f"{n} meters"
+
+
 def _episodes_for_routes(routes: list[Route], scene, category: str, rng: np.random.Generator,
                          counter: _Counter, instructions_per_route: int, facing_away: float) -> list[Episode]:
     episodes = []
     for route in routes:
         yaw = _start_yaw(rng, route.path, facing_away)
-        generator = InstructionGenerator(seed=int(rng.integers(2**31)))
-        texts = generator.generate(route.path, scene.annotations, n=instructions_per_route, start_yaw=yaw)
+        generator_seed = int(rng.integers(2**31))
+        if _describable(scene.annotations):
+            texts = InstructionGenerator(seed=generator_seed).generate(
+                route.path, scene.annotations, n=instructions_per_route, start_yaw=yaw)
+        else:
+            texts = geometric_instructions(route.path, yaw, np.random.default_rng(generator_seed),
+                                           n=instructions_per_route)
         trajectory_id = str(counter.trajectory)
         counter.trajectory += 1
         actions = discrete_actions(route.path, yaw)
@@ -208,19 +272,12 @@ def make_dataset(out_dir, categories: Sequence[str] | None = None, scenes_per_ca
         climb = between_floors if category == "stairs" else 0.0
         wanted = {"train": episodes_per_scene, "val_seen": val_routes} if seen else {"val_unseen": val_routes}
         for split, count in wanted.items():
-            routes = sample_routes(floor, rng, count, min_distance, max_distance, levels, climb,
-                                   annotations=scene.annotations)
-            if not routes:
-                raise RouteSamplingError(
-                    f"scene {scene.scene_id}: no route with geodesic distance in [{min_distance}, {max_distance}] m")
+            routes = _routes_or_raise(floor, rng, count, min_distance, max_distance, f"scene {scene.scene_id}",
+                                      levels, climb, scene.annotations)
             split_episodes[split].extend(_episodes_for_routes(
                 routes, scene, category, rng, counter, instructions_per_route, facing_away))
             scenes_of[split][category].append(scene.scene_id)
-    vocab = Vocabulary.from_texts(e.instruction for s in SPLITS for e in split_episodes[s])
-    for split in SPLITS:
-        for episode in split_episodes[split]:
-            episode.instruction_tokens = vocab.encode(episode.instruction)
-        save_r2r(R2RDataset(split_episodes[split], vocab), out / "episodes" / split / f"{split}.json.gz")
+    vocab = _save_splits(out, split_episodes)
     manifest = {
         "generator": "difnav_sim.tasks.dataset", "version": GENERATOR_VERSION,
         "config": dict(categories=list(categories), scenes_per_category=scenes_per_category,
@@ -243,6 +300,102 @@ def make_dataset(out_dir, categories: Sequence[str] | None = None, scenes_per_ca
                                      "per_category": per_category}
     (out / MANIFEST).write_text(json.dumps(manifest, indent=1))
     return manifest
+
+
+SCENE_SPLIT = "scene"
+SCENE_CATEGORY = "custom"
+
+
+def make_scene_dataset(mesh_path, out_dir, episodes: int = 20, seed: int = 0, up: str = "auto",
+                       min_distance: float = 3.0, max_distance: float = 14.0,
+                       instructions_per_route: int = 1, facing_away: float = 0.25) -> Path:
+    """A one-scene R2R-CE dataset (split "scene") on a user's mesh; returns out_dir.
+
+    Any trimesh-loadable mesh works (up as in load_scene); annotations (<stem>.json beside it)
+    are optional. episodes counts routes, each giving instructions_per_route episodes. Routes lie
+    on the largest navigable component (with rooms: the one holding most room floor).
+    Instructions name rooms and objects when annotated, else say legs, turns and stairs.
+    Raises SceneLoadError, NoNavigableFloorError (naming the file) or RouteSamplingError.
+    """
+    from ..navigation.navigability import NavigableFloor, NoNavigableFloorError
+    from ..scenes.scene import Scene, SceneAnnotations, load_scene, save_scene
+
+    if episodes < 1 or instructions_per_route < 1:
+        raise ValueError(f"episodes and instructions_per_route must be >= 1, got {episodes}, {instructions_per_route}")
+    if not 0 < min_distance < max_distance:
+        raise ValueError(f"need 0 < min_distance < max_distance, got {min_distance}, {max_distance}")
+    mesh_path = Path(mesh_path)
+    scene = load_scene(mesh_path, up=up)
+    try:
+        floor = NavigableFloor.from_mesh(scene.mesh)
+    except NoNavigableFloorError as error:
+        raise NoNavigableFloorError(f"{mesh_path}: no navigable floor: {error}") from error
+    rng = np.random.default_rng(seed)
+    levels = scene.annotations.levels if scene.annotations is not None else ()
+    routes = _routes_or_raise(floor, rng, episodes, min_distance, max_distance, str(mesh_path), levels,
+                              annotations=scene.annotations)
+    category = (scene.annotations.category if scene.annotations is not None else "") or SCENE_CATEGORY
+    out = Path(out_dir)
+    (out / MANIFEST).unlink(missing_ok=True)
+    # the stored copy is z-up; an annotation file (empty without annotations) records that, so
+    # reloading it never depends on guessing the up axis again
+    stored = Scene(scene.scene_id, scene.mesh,
+                   scene.annotations or SceneAnnotations(scene_id=scene.scene_id, category=category))
+    save_scene(stored, out / "scenes" / scene.scene_id)
+    split_episodes = {SCENE_SPLIT: _episodes_for_routes(routes, scene, category, rng, _Counter(),
+                                                        instructions_per_route, facing_away)}
+    vocab = _save_splits(out, split_episodes)
+    episodes_out = split_episodes[SCENE_SPLIT]
+    manifest = {
+        "generator": "difnav_sim.tasks.dataset", "version": GENERATOR_VERSION,
+        "config": dict(mesh=str(mesh_path.resolve()), up=up, episodes=episodes, seed=seed,
+                       min_distance=min_distance, max_distance=max_distance,
+                       instructions_per_route=instructions_per_route, facing_away=facing_away),
+        "vocab_size": len(vocab),
+        "splits": {SCENE_SPLIT: {"episodes": len(episodes_out), "trajectories": len(routes),
+                                 "per_category": {category: {"episodes": len(episodes_out),
+                                                             "trajectories": len(routes),
+                                                             "scenes": [scene.scene_id]}}}},
+    }
+    (out / MANIFEST).write_text(json.dumps(manifest, indent=1))
+    return out
+
+
+def ensure_scene_dataset(mesh_path, episodes: int = 20, seed: int = 0, up: str = "auto",
+                         cache_dir=None) -> Path:
+    """make_scene_dataset into <cache_dir>/<stem>-<hash>/ once (default cache_dir:
+    default_dataset_dir()/scenes_cache); the hash covers the mesh and annotation bytes and the
+    parameters, so an edited mesh gets a new dataset and a restart reuses the old one.
+    """
+    import hashlib
+
+    from ..scenes.scene import SceneLoadError
+
+    mesh_path = Path(mesh_path)
+    if not mesh_path.is_file():
+        raise SceneLoadError(mesh_path, "no such file")
+    digest = hashlib.sha256(json.dumps([GENERATOR_VERSION, episodes, seed, up]).encode())
+    for path in (mesh_path, mesh_path.with_suffix(".json")):
+        if path.is_file():
+            digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    root = Path(cache_dir) if cache_dir is not None else default_dataset_dir() / "scenes_cache"
+    target = root / f"{mesh_path.stem}-{digest.hexdigest()[:16]}"
+    root.mkdir(parents=True, exist_ok=True)
+    with open(root / f".{target.name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if (target / MANIFEST).is_file():
+            return target
+        partial = root / f".{target.name}.partial-{os.getpid()}"
+        shutil.rmtree(partial, ignore_errors=True)
+        try:
+            make_scene_dataset(mesh_path, partial, episodes=episodes, seed=seed, up=up)
+        except BaseException:
+            shutil.rmtree(partial, ignore_errors=True)
+            raise
+        if target.exists():
+            shutil.rmtree(target)
+        os.replace(partial, target)
+    return target
 
 
 def load_manifest(dataset_dir) -> dict:
