@@ -24,6 +24,7 @@ from difnav_msgs.srv import OracleWaypoint, StartEpisode
 from difnav_sim.nodes import messages
 from difnav_sim.tasks.env import EpisodeNotFoundError, InvalidGoalError, VLNCEEnv
 
+MAX_DECISIONS = 75
 RELIABLE = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
 PANORAMA_QOS = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
@@ -42,14 +43,21 @@ class SimulatorNode(Node):
             "empty: the procedural default dataset, generated on first use"))
         self.declare_parameter("scenes_dir", "", describe(
             "directory the episodes' scene_id paths are relative to; empty: beside the dataset"))
-        self.declare_parameter("split", "val_seen", describe("dataset split to serve"))
+        self.declare_parameter("split", "val_seen", describe(
+            "dataset split to serve (with scene and no dataset: always 'scene')"))
+        self.declare_parameter("scene", "", describe(
+            "a mesh file (.glb/.gltf/.ply/.obj, annotations <stem>.json optional); with an empty "
+            "dataset, episodes on it are generated once into $DIFNAV_DATA_DIR/scenes_cache/"))
+        self.declare_parameter("up_axis", "auto", describe("up axis of the scene mesh: auto, z or y"))
+        self.declare_parameter("scene_episodes", 20, describe("routes generated on the scene mesh"))
         self.declare_parameter("width", 128, describe("width of each view [px]"))
         self.declare_parameter("height", 128, describe("height of each view [px]"))
         self.declare_parameter("num_views", 12, describe("views per panorama, evenly spaced"))
         self.declare_parameter("hfov_deg", 90.0, describe("horizontal field of view per view [deg]"))
         self.declare_parameter("max_depth", 10.0, describe("depth clip range [m]"))
-        self.declare_parameter("max_steps", 0, describe(
-            "decisions before an episode ends without a stop; 0: the environment default"))
+        self.declare_parameter("max_steps", MAX_DECISIONS, describe(
+            "waypoint decisions before an episode ends without a stop; 0 also means "
+            f"{MAX_DECISIONS}, DifNav's limit (VLN-CE's 500 counts low-level 0.25 m actions)"))
         self.declare_parameter("max_step_length", 0.75, describe(
             "waypoint goals farther than this [m] are clipped (and counted)"))
         self.declare_parameter("seed", 0, describe("seed of everything random in the simulator"))
@@ -59,10 +67,18 @@ class SimulatorNode(Node):
             "start the next episode of the split when one ends"))
 
         p = {name: self.get_parameter(name).value for name in (
-            "dataset", "scenes_dir", "split", "width", "height", "num_views", "hfov_deg",
-            "max_depth", "max_steps", "max_step_length", "seed", "frame_id")}
+            "dataset", "scenes_dir", "split", "scene", "up_axis", "scene_episodes", "width", "height",
+            "num_views", "hfov_deg", "max_depth", "max_steps", "max_step_length", "seed", "frame_id")}
         self.frame_id = p["frame_id"]
         dataset = p["dataset"]
+        if not dataset and p["scene"]:
+            from difnav_sim.tasks.dataset import SCENE_SPLIT, ensure_scene_dataset
+            self.get_logger().info(f"episodes on the mesh {p['scene']} (built on first use)")
+            dataset = str(ensure_scene_dataset(p["scene"], episodes=p["scene_episodes"], seed=p["seed"],
+                                               up=p["up_axis"]))
+            p["split"] = SCENE_SPLIT
+        elif p["scene"]:
+            self.get_logger().warning("both dataset and scene given: serving the dataset, scene ignored")
         if not dataset:
             from difnav_sim.tasks.dataset import ensure_default_dataset
             self.get_logger().info("no dataset given: using the procedural default dataset")
@@ -71,7 +87,7 @@ class SimulatorNode(Node):
             dataset, split=p["split"], scenes_dir=p["scenes_dir"] or None,
             width=p["width"], height=p["height"], num_views=p["num_views"],
             hfov=math.radians(p["hfov_deg"]), max_depth=p["max_depth"],
-            max_steps=p["max_steps"] or None, max_step_length=p["max_step_length"], seed=p["seed"])
+            max_steps=p["max_steps"] or MAX_DECISIONS, max_step_length=p["max_step_length"], seed=p["seed"])
         self.get_logger().info(f"serving {len(self.env.episode_ids)} episodes of split "
                                f"'{p['split']}' from {dataset}")
 
