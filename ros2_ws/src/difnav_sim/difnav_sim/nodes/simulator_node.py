@@ -48,7 +48,9 @@ class SimulatorNode(Node):
         self.declare_parameter("scene", "", describe(
             "a mesh file (.glb/.gltf/.ply/.obj, annotations <stem>.json optional); with an empty "
             "dataset, episodes on it are generated once into $DIFNAV_DATA_DIR/scenes_cache/"))
-        self.declare_parameter("up_axis", "auto", describe("up axis of the scene mesh: auto, z or y"))
+        # dynamic: the command line's YAML reads up_axis:=y as the boolean true
+        self.declare_parameter("up_axis", "auto", ParameterDescriptor(
+            description="up axis of the scene mesh: auto, z or y", dynamic_typing=True))
         self.declare_parameter("scene_episodes", 20, describe("routes generated on the scene mesh"))
         self.declare_parameter("width", 128, describe("width of each view [px]"))
         self.declare_parameter("height", 128, describe("height of each view [px]"))
@@ -74,8 +76,8 @@ class SimulatorNode(Node):
         if not dataset and p["scene"]:
             from difnav_sim.tasks.dataset import SCENE_SPLIT, ensure_scene_dataset
             self.get_logger().info(f"episodes on the mesh {p['scene']} (built on first use)")
-            dataset = str(ensure_scene_dataset(p["scene"], episodes=p["scene_episodes"], seed=p["seed"],
-                                               up=p["up_axis"]))
+            up = "y" if p["up_axis"] is True else str(p["up_axis"])
+            dataset = str(ensure_scene_dataset(p["scene"], episodes=p["scene_episodes"], seed=p["seed"], up=up))
             p["split"] = SCENE_SPLIT
         elif p["scene"]:
             self.get_logger().warning("both dataset and scene given: serving the dataset, scene ignored")
