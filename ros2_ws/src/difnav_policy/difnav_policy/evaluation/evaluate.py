@@ -92,17 +92,12 @@ def agent_observation(agent: str, checkpoint: Path | None, width: int | None = N
     return observation
 
 
-# DifNav's episode limit: 75 waypoint decisions (the simulator's own default, 500, is VLN-CE's
-# limit of low-level 0.25 m / 15 degree actions).
-MAX_DECISIONS = 75
-
-
 def simulator_params(dataset: Path, split: str, observation: dict, seed: int,
                      max_steps: int) -> dict:
     return {"dataset": str(dataset), "split": split, "auto_start": False,
             "width": observation["width"], "height": observation["height"],
             "num_views": observation["num_views"], "max_depth": observation["max_depth"],
-            "seed": seed, "max_steps": max_steps or MAX_DECISIONS}
+            "seed": seed, "max_steps": max_steps}
 
 
 def run_episodes(stack: Stack, episodes, split: str, timeout: float, progress: str,
@@ -209,7 +204,7 @@ def parse_args(argv):
     parser.add_argument("--plots", type=int, default=6, help="top-down PNGs of the first N episodes")
     parser.add_argument("--num-samples", type=int, default=8)
     parser.add_argument("--max-steps", type=int, default=0,
-                        help=f"decisions per episode before it ends (0: {MAX_DECISIONS}, DifNav's limit)")
+                        help="decisions per episode before it ends (0: the simulator's, DifNav's 75)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--timeout", type=float, default=600.0, help="seconds per episode")
     return parser.parse_args(argv)
