@@ -31,6 +31,7 @@ setup(
             "train = difnav_policy.training.train:main",
             "evaluate = difnav_policy.evaluation.evaluate:main",
             "dagger = difnav_policy.dagger.rounds:main",
+            "ablations = difnav_policy.evaluation.ablations:main",
         ],
     },
 )

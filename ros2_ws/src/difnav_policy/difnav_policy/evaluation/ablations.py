@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import os
 import sys
 from argparse import Namespace
 from pathlib import Path
@@ -267,7 +268,7 @@ def family_chart(family: str, results: dict[str, dict | None], png: Path) -> Non
     bars = [("SR", "ours", "tab:blue", None), ("SPL", "ours", "tab:orange", None),
             ("SR", "paper", "tab:blue", "//"), ("SPL", "paper", "tab:orange", "//")]
     width = 0.8 / len(bars)
-    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(variants), 3.4))
+    fig, ax = plt.subplots(figsize=(3.0 + 1.4 * len(variants), 3.4))
     for i, (metric, source, colour, hatch) in enumerate(bars):
         heights = []
         for v in variants:
@@ -284,7 +285,7 @@ def family_chart(family: str, results: dict[str, dict | None], png: Path) -> Non
     ax.set_ylabel("%")
     ax.set_title(TITLES[family])
     ax.grid(axis="y", alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(png, dpi=120)
     plt.close(fig)
@@ -333,7 +334,8 @@ def parse_args(argv):
     parser.add_argument("--plots", type=int, default=2, help="top-down PNGs per evaluation")
     parser.add_argument("--device", default=None, help="cpu | cuda (default cuda when available)")
     parser.add_argument("--num-threads", type=int, default=None,
-                        help="torch CPU threads for training (1 is fastest on a busy machine)")
+                        help="torch CPU threads for training and for the simulator and navigator "
+                             "processes (1 is fastest on a busy machine)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     for name in ("demo_episodes", "steps", "eval_per_category", "rounds", "round_episodes"):
@@ -347,6 +349,10 @@ def main(argv=None) -> int:
     if args.dataset is None:
         from difnav_sim.tasks.dataset import ensure_default_dataset
         args.dataset = Path(ensure_default_dataset())
+    if args.num_threads:
+        # The simulator and navigator processes of every evaluation and rollout inherit this:
+        # torch threads beyond the free cores stall them (seconds per decision on a busy machine).
+        os.environ["OMP_NUM_THREADS"] = str(args.num_threads)
     families = list(dict.fromkeys(args.families))
     study = Study(args)
     # Every variant's config is checked before any recording or training starts.
@@ -354,10 +360,11 @@ def main(argv=None) -> int:
             for f in families for v in FAMILIES[f]]
     args.out.mkdir(parents=True, exist_ok=True)
     settings = (f"{len(study.demo_ids)} expert demonstrations, {args.steps} training steps, "
-                f"{args.eval_split} with {args.eval_per_category} episodes per scene category; "
-                f"DAgger: {args.rounds} rounds x {args.round_episodes} episodes, "
-                f"{study.round_steps} steps each. Base config: {args.base_config}. "
-                "SR, SPL, nDTW in %, NE in m.")
+                f"{args.eval_split} with {args.eval_per_category} episode(s) per scene category"
+                + (f"; DAgger: {args.rounds} rounds x {args.round_episodes} episodes, "
+                   f"{study.round_steps} steps each" if "dagger" in families else "")
+                + f". Base config: {args.base_config}. SR, SPL, nDTW in %, NE in m; "
+                "paper: R2R-CE val_seen.")
     results = {f: {} for f in families}
     with tqdm(plan, desc="ablations", unit="variant") as bar:
         for family, variant, config in bar:
