@@ -64,7 +64,8 @@ class SimulatorNode(Node):
             "waypoint goals farther than this [m] are clipped (and counted)"))
         self.declare_parameter("seed", 0, describe("seed of everything random in the simulator"))
         self.declare_parameter("frame_id", "odom", describe("frame of odometry and accepted goals"))
-        self.declare_parameter("auto_start", True, describe("start the first episode at startup"))
+        self.declare_parameter("auto_start", True, describe(
+            "start the first episode as soon as something subscribes to the panoramas"))
         self.declare_parameter("auto_advance", False, describe(
             "start the next episode of the split when one ends"))
 
@@ -102,7 +103,17 @@ class SimulatorNode(Node):
         self.create_service(StartEpisode, "start_episode", self.on_start_episode)
         self.create_service(OracleWaypoint, "oracle_waypoint", self.on_oracle)
         self.running = False
+        self.auto_start_timer = None
         if self.get_parameter("auto_start").value:
+            # Lock-step: the first panorama is published once, so wait for its reader.
+            self.auto_start_timer = self.create_timer(0.2, self.start_when_subscribed)
+
+    def start_when_subscribed(self):
+        if self.panorama_pub.get_subscription_count() == 0:
+            return
+        self.destroy_timer(self.auto_start_timer)
+        self.auto_start_timer = None
+        if not self.running:
             self.start("")
 
     # ----------------------------------------------------------------------------- episodes
