@@ -43,7 +43,8 @@ def test_navigator_publishes_goal_stop_and_every_sample(processes, ros_node, tin
     ros_node.create_subscription(PoseStamped, "waypoint_goal", goals.append, reliable)
     ros_node.create_subscription(StopDecision, "stop", stops.append, reliable)
     ros_node.create_subscription(PoseArray, "candidate_waypoints", samples.append, reliable)
-    pano_pub = ros_node.create_publisher(Panorama, "panorama", QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE))
+    from difnav_policy.nodes.qos import PANORAMA_QOS
+    pano_pub = ros_node.create_publisher(Panorama, "panorama", PANORAMA_QOS)
     odom_pub = ros_node.create_publisher(Odometry, "odom", reliable)
     instruction_pub = ros_node.create_publisher(String, "instruction", reliable)
     processes.ros2_run("navigator", "difnav_policy", "navigator", "--ros-args",

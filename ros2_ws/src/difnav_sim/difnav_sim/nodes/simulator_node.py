@@ -26,7 +26,9 @@ from difnav_sim.tasks.env import EpisodeNotFoundError, InvalidGoalError, VLNCEEn
 
 MAX_DECISIONS = 75
 RELIABLE = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
-PANORAMA_QOS = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE)
+# Transient local: a reader matching a moment after the (single, lock-step) panorama still gets it.
+PANORAMA_QOS = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
+                          durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
 LATCHED = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
                      durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
 
