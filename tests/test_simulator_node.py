@@ -121,3 +121,20 @@ def test_missing_dataset_is_a_clear_startup_error(processes, tmp_path):
     proc.wait(timeout=120)
     assert proc.returncode == 2
     assert "nothing_here" in processes.log("bad_sim")
+
+
+def test_two_render_workers_give_the_same_panorama(processes, ros_node, tiny_dataset):
+    """render_workers:=2 forks renderer processes; the node still serves identical panoramas."""
+    images = []
+    for workers in (1, 2):
+        name = f"sim_workers_{workers}"
+        processes.ros2_run(name, "difnav_sim", "simulator", *SIM_ARGS,
+                           "-p", f"dataset:={tiny_dataset}", "-p", f"render_workers:={workers}")
+        probe = SimulatorProbe(ros_node)
+        response = probe.call(probe.start_client, probe.StartEpisode.Request(episode_id="0"))
+        assert response.success, processes.log(name)
+        probe.wait_panorama(1)
+        images.append(bytes(probe.panoramas[-1].rgb[5].data) + bytes(probe.panoramas[-1].depth[5].data))
+        processes.stop_all()
+        processes.started.clear()
+    assert images[0] == images[1]

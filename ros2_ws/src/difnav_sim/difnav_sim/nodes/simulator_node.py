@@ -59,6 +59,8 @@ class SimulatorNode(Node):
         self.declare_parameter("num_views", 12, describe("views per panorama, evenly spaced"))
         self.declare_parameter("hfov_deg", 90.0, describe("horizontal field of view per view [deg]"))
         self.declare_parameter("max_depth", 10.0, describe("depth clip range [m]"))
+        self.declare_parameter("render_workers", 1, describe(
+            "renderer processes (embreex holds the GIL, so 2 halves a panorama's time on 2 cores)"))
         self.declare_parameter("max_steps", MAX_DECISIONS, describe(
             "waypoint decisions before an episode ends without a stop; 0 also means "
             f"{MAX_DECISIONS}, DifNav's limit (VLN-CE's 500 counts low-level 0.25 m actions)"))
@@ -73,7 +75,7 @@ class SimulatorNode(Node):
 
         p = {name: self.get_parameter(name).value for name in (
             "dataset", "scenes_dir", "split", "scene", "up_axis", "scene_episodes", "width", "height",
-            "num_views", "hfov_deg", "max_depth", "max_steps", "max_step_length", "seed", "frame_id")}
+            "num_views", "hfov_deg", "max_depth", "render_workers", "max_steps", "max_step_length", "seed", "frame_id")}
         self.frame_id = p["frame_id"]
         dataset = p["dataset"]
         if not dataset and p["scene"]:
@@ -92,7 +94,8 @@ class SimulatorNode(Node):
             dataset, split=p["split"], scenes_dir=p["scenes_dir"] or None,
             width=p["width"], height=p["height"], num_views=p["num_views"],
             hfov=math.radians(p["hfov_deg"]), max_depth=p["max_depth"],
-            max_steps=p["max_steps"] or MAX_DECISIONS, max_step_length=p["max_step_length"], seed=p["seed"])
+            max_steps=p["max_steps"] or MAX_DECISIONS, max_step_length=p["max_step_length"],
+            seed=p["seed"], render_workers=p["render_workers"])
         self.get_logger().info(f"serving {len(self.env.episode_ids)} episodes of split "
                                f"'{p['split']}' from {dataset}")
 

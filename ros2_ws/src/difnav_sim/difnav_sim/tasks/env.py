@@ -73,7 +73,8 @@ class VLNCEEnv:
     def __init__(self, dataset, split: str = "val_unseen", scenes_dir=None, width: int = 128,
                  height: int = 128, num_views: int = 12, hfov: float = math.radians(90),
                  max_depth: float = 10.0, max_steps: int | None = DEFAULT_MAX_STEPS,
-                 max_step_length: float = 0.75, seed: int = 0, max_cached_scenes: int = 4):
+                 max_step_length: float = 0.75, seed: int = 0, max_cached_scenes: int = 4,
+                 render_workers: int = 1):
         max_steps = DEFAULT_MAX_STEPS if max_steps is None else max_steps
         if max_steps < 1:
             raise ValueError(f"max_steps must be >= 1, got {max_steps}")
@@ -85,6 +86,7 @@ class VLNCEEnv:
         self.split = split
         self.dataset = self._load(dataset, split)
         self.render_settings = dict(width=width, height=height, num_views=num_views, hfov=hfov,
+                                    workers=render_workers,
                                     max_depth=max_depth)
         self.max_steps_default = int(max_steps)
         self.max_step_length = float(max_step_length)
