@@ -15,7 +15,6 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
-from rclpy.time import Time
 from std_msgs.msg import String
 
 from difnav_msgs.msg import EpisodeResult, Panorama
@@ -23,6 +22,7 @@ from difnav_msgs.srv import OracleWaypoint
 from difnav_policy.baselines.bounds import KINDS, OracleAnswer, OracleFailedError, make_rule
 from difnav_policy.nodes.conversions import pose_from_odometry
 from difnav_policy.nodes.outputs import DecisionPublishers, run_node
+from difnav_policy.nodes.pairing import PanoramaGate
 from difnav_policy.nodes.qos import COMMAND_QOS, ODOM_QOS, PANORAMA_QOS, PANORAMA_SENSOR_QOS
 
 ORACLE_ATTEMPTS = 3
@@ -91,7 +91,7 @@ class BaselineNode(Node):
 
         self.odometry = None
         self.panorama_stamp = None
-        self.last_decided_stamp = None
+        self.gate = PanoramaGate(self)
         self.active = False
         self.decisions = 0
         self.pending = None  # the oracle question of the current decision, while unanswered
@@ -126,28 +126,16 @@ class BaselineNode(Node):
         stamp = self.panorama_stamp
         if not self.active or stamp is None or self.pending is not None:
             return
-        key = (stamp.sec, stamp.nanosec)
-        if key == self.last_decided_stamp:
+        key = self.gate.ready(stamp, self.odometry, self.max_panorama_age)
+        if key is None:
             return
-        age = (self.get_clock().now() - Time.from_msg(stamp)).nanoseconds / 1e9
-        if self.max_panorama_age > 0 and age > self.max_panorama_age:
-            self.get_logger().warning(f"dropping a stale panorama ({age:.1f} s old)",
-                                      throttle_duration_sec=5.0)
-            self.last_decided_stamp = key
-            return
-        if self.odometry is None:
-            self.get_logger().warning("no odometry yet; waiting before deciding",
-                                      throttle_duration_sec=5.0)
-            return
-        if Time.from_msg(self.odometry.header.stamp) < Time.from_msg(stamp):
-            return  # the pose of this panorama is not in yet; on_odometry decides again
         try:
             pose = pose_from_odometry(self.odometry)
         except ValueError as error:
             self.get_logger().error(f"odometry rejected: {error}", throttle_duration_sec=2.0)
-            self.last_decided_stamp = key
+            self.gate.decided(key)
             return
-        self.last_decided_stamp = key
+        self.gate.decided(key)
         if self.kind == "oracle":
             self.pending = {"pose": pose, "request_pose": self.odometry.pose.pose,
                             "attempts": 0, "sent": None}

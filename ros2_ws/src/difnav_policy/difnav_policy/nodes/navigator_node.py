@@ -12,7 +12,6 @@ import sys
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.time import Time
 from std_msgs.msg import String
 
 from difnav_msgs.msg import EpisodeResult, Panorama
@@ -21,6 +20,7 @@ from difnav_policy.checkpoint import CheckpointError, load_checkpoint
 from difnav_policy.nodes.conversions import (InvalidPanoramaError, panorama_to_arrays,
                                              pose_from_odometry)
 from difnav_policy.nodes.outputs import DecisionPublishers, run_node
+from difnav_policy.nodes.pairing import PanoramaGate
 from difnav_policy.resources import default_checkpoint_path
 from difnav_policy.nodes.qos import COMMAND_QOS, ODOM_QOS, PANORAMA_QOS, PANORAMA_SENSOR_QOS
 
@@ -65,7 +65,7 @@ class NavigatorNode(Node):
 
         self.odometry = None
         self.panorama = None
-        self.last_decided_stamp = None
+        self.gate = PanoramaGate(self)
         self.active = False
         self.decisions = 0
 
@@ -103,31 +103,19 @@ class NavigatorNode(Node):
         panorama = self.panorama
         if not self.active or panorama is None:
             return
-        stamp = (panorama.header.stamp.sec, panorama.header.stamp.nanosec)
-        if stamp == self.last_decided_stamp:
+        stamp = self.gate.ready(panorama.header.stamp, self.odometry,
+                                self.get_parameter("max_panorama_age").value)
+        if stamp is None:
             return
-        max_age = self.get_parameter("max_panorama_age").value
-        age = (self.get_clock().now() - Time.from_msg(panorama.header.stamp)).nanoseconds / 1e9
-        if max_age > 0 and age > max_age:
-            self.get_logger().warning(f"dropping a stale panorama ({age:.1f} s old)",
-                                      throttle_duration_sec=5.0)
-            self.last_decided_stamp = stamp
-            return
-        if self.odometry is None:
-            self.get_logger().warning("no odometry yet; waiting before deciding",
-                                      throttle_duration_sec=5.0)
-            return
-        if Time.from_msg(self.odometry.header.stamp) < Time.from_msg(panorama.header.stamp):
-            return  # the pose of this panorama is not in yet; on_odometry decides again
         try:
             rgb, depth, headings, _ = panorama_to_arrays(panorama)
             pose = pose_from_odometry(self.odometry)
             decision = self.agent.decide(rgb, depth, headings, pose)
         except (InvalidPanoramaError, InvalidObservationError, ValueError) as error:
             self.get_logger().error(f"panorama rejected: {error}", throttle_duration_sec=2.0)
-            self.last_decided_stamp = stamp
+            self.gate.decided(stamp)
             return
-        self.last_decided_stamp = stamp
+        self.gate.decided(stamp)
         self.decisions += 1
         self.publish(decision, pose)
 
