@@ -1,7 +1,6 @@
 """The bounds (oracle, random, forward-only) in the navigator's place, through the real graph."""
 
 import json
-import subprocess
 
 import pytest
 

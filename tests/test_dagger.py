@@ -4,9 +4,8 @@ labels (alpha 0), bags that train, and bags that survive a kill -9 of the record
 import os
 import signal
 
-import pytest
 
-from difnav_policy.dagger.rounds import collect
+from difnav_policy.dagger.rounds import collect, recording
 from difnav_policy.data.bags import list_episode_bags, read_episode_bag
 from difnav_policy.evaluation.evaluate import select_episodes
 from difnav_policy.evaluation.runner import EpisodeRunner
@@ -65,7 +64,7 @@ def test_kill_9_of_the_recorder_leaves_earlier_bags_readable(tiny_dataset, tmp_p
             assert wait_for(lambda: len(list_episode_bags(bag_dir)) == 1, 30)
             # Start the second episode and kill the recorder while it records.
             request = runner.StartEpisode.Request(episode_id=ids[1], split="train")
-            future = runner.start_client.call_async(request)
+            runner.start_client.call_async(request)
             # Kill as soon as the recorder has its bag open (the episode lasts a few 100 ms).
             assert wait_for(lambda: any(p.name.endswith(".partial") for p in bag_dir.iterdir()),
                             30, interval=0.002)
@@ -123,6 +122,7 @@ def test_simulator_death_mid_episode_is_survived(tiny_dataset, tmp_path):
                                       lambda: stack.processes["simulator"].restart(),
                                       navigator=False)
         killer.join(5)
+        assert wait_for(lambda: not recording(bag_dir), 15)
     assert stack.processes["simulator"].restarts == 1
     assert not failures and [r.episode_id for r in runs] == [e.episode_id for e in episodes]
     assert all(r.result["success"] for r in runs)

@@ -3,7 +3,6 @@
 import math
 
 import numpy as np
-import pytest
 from conftest import spin_until
 
 VIEWS, SIZE = 12, 32

@@ -26,7 +26,7 @@ from difnav_policy.dagger.mixing import alpha_for_round
 from difnav_policy.evaluation import report
 from difnav_policy.evaluation.evaluate import (checkpoint_observation, evaluate, run_episodes,
                                                select_episodes, simulator_params)
-from difnav_policy.evaluation.stack import Stack
+from difnav_policy.evaluation.stack import Stack, wait_for
 from difnav_policy.training.train import load_config
 
 
@@ -60,8 +60,15 @@ def collect(dataset: Path, split: str, episode_ids, bag_dir: Path, alpha: float,
         runs, failures = run_episodes(stack, episodes, split, timeout,
                                       f"collect alpha={alpha:g}", restart_simulator,
                                       navigator=checkpoint is not None)
+        # The expert writes the last result and closes its bag just after the runner saw it.
+        wait_for(lambda: not recording(bag_dir), 15.0)
         wall = time.monotonic() - began
     return runs, failures, wall
+
+
+def recording(bag_dir: Path) -> bool:
+    """A bag is still being written (dagger_expert works in <name>.partial/)."""
+    return any(p.name.endswith(".partial") for p in bag_dir.iterdir())
 
 
 def config_observation(config) -> dict:

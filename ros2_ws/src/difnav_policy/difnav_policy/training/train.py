@@ -135,7 +135,7 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
           device: str | None = None, seed: int = 0, cache_dir: str | os.PathLike | None = None,
           checkpoint_every: int = 1000, log_every: int = 10, spacing: float | None = None,
           num_workers: int = 0, progress: bool = True, log_path: str | os.PathLike | None = None,
-          num_threads: int | None = None) -> Path:
+          num_threads: int | None = None, distance_loss_weight: float | None = None) -> Path:
     """Train and write the EMA checkpoint to `out`; returns `out`.
 
     config: preset/JSON/config for a fresh policy (ignored with init or resume: the checkpoint's
@@ -180,6 +180,9 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
         policy, _ = load_checkpoint(init)
     else:
         policy = DifNavPolicy(load_config(config if config is not None else "cpu"))
+    if distance_loss_weight is not None:
+        # A loss weight, not architecture: fine-tuning may change it (and the checkpoint records it).
+        policy.config = replace(policy.config, distance_loss_weight=float(distance_loss_weight))
     policy.to(dev)
 
     # Rank 0 fills the feature cache first; the others then read it instead of re-encoding.
@@ -324,6 +327,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                    help="rescale expert offsets to this length [m] (default: as recorded)")
     p.add_argument("--num-workers", type=int, default=0, help="DataLoader worker processes")
     p.add_argument("--num-threads", type=int, default=None, help="torch CPU threads")
+    p.add_argument("--distance-loss-weight", type=float, default=None,
+                   help="lambda of L = L_diffusion + lambda L_dist (default: the config's, the "
+                        "paper's 1e-4); also when fine-tuning with --init")
     p.add_argument("--no-progress", action="store_true")
     return p.parse_args(argv)
 
@@ -338,7 +344,7 @@ def main(argv: Sequence[str] | None = None) -> int:
           weight_decay=args.weight_decay, warmup_steps=args.warmup_steps, device=args.device,
           seed=args.seed, cache_dir=args.cache_dir, checkpoint_every=args.checkpoint_every,
           spacing=args.spacing, num_workers=args.num_workers, progress=not args.no_progress,
-          num_threads=args.num_threads)
+          num_threads=args.num_threads, distance_loss_weight=args.distance_loss_weight)
     return 0
 
 
