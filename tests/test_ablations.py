@@ -40,7 +40,7 @@ def test_stop_and_head_ablations_write_tables_and_charts(tiny_dataset, tmp_path,
 
     assert len(list_bags(out)) == 2
     # distance stop and diffusion head are both the base config: one model serves both.
-    assert len(list((out / "models").glob("*/checkpoint.pt"))) == 4
+    assert len(list((out / "models").glob("*/checkpoint.pt"))) == 5
     combined = (out / "ablations.md").read_text()
     for family in ("stop", "head"):
         assert (out / f"{family}.png").stat().st_size > 1000

@@ -44,11 +44,11 @@ class SimulatorProbe:
             f"expected {count} panoramas, got {len(self.panoramas)}"
         assert spin_until(self.node, lambda: len(self.odometry) >= count, timeout)
 
-    def send_goal(self, xyz, frame="odom"):
+    def send_goal(self, xyz, frame="odom", yaw=0.0):
         goal = self.PoseStamped()
         goal.header.frame_id = frame
         goal.pose.position.x, goal.pose.position.y, goal.pose.position.z = map(float, xyz)
-        goal.pose.orientation.w = 1.0
+        goal.pose.orientation.z, goal.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
         self.goal_pub.publish(goal)
 
 
@@ -81,6 +81,14 @@ def test_an_episode_end_to_end_following_the_oracle(simulator):
     sim.wait_panorama(2)
     sim.send_goal((info.goal.x, info.goal.y, info.goal.z), frame="map")
     sim.wait_panorama(3)
+    # A goal at the agent's own position turns it in place to the goal's yaw (discrete TURN).
+    from difnav_policy.nodes.conversions import pose_from_odometry
+    x, y, z, yaw = pose_from_odometry(sim.odometry[-1])
+    sim.send_goal((x, y, z), yaw=yaw + math.pi / 2)
+    sim.wait_panorama(4)
+    turned = pose_from_odometry(sim.odometry[-1])
+    assert np.allclose(turned[:3], (x, y, z), atol=1e-6)
+    assert math.remainder(turned[3] - yaw - math.pi / 2, 2 * math.pi) == pytest.approx(0.0, abs=1e-5)
 
     for step in range(60):
         answer = sim.call(sim.oracle_client, sim.OracleWaypoint.Request(
@@ -102,7 +110,7 @@ def test_an_episode_end_to_end_following_the_oracle(simulator):
     assert result.episode_id == info.episode_id and result.end_reason == "stop"
     assert result.success and result.spl > 0.8, (result.navigation_error, result.spl)
     assert result.rejected_goals == 2
-    assert len(result.trajectory) == result.steps + 1
+    assert len(result.trajectory) == result.steps + 1 and result.steps == step + 1
 
 
 def test_unknown_episode_and_oracle_without_episode_fail_gracefully(simulator):

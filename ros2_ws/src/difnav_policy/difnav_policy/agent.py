@@ -36,6 +36,22 @@ class Decision:
     latency_s: float
     waypoint_agent: np.ndarray  # [horizon, 2] executed action in the agent frame, metres
     predicted_distance_m: float  # metres (NaN for the classification stop modes)
+    heading_world: float = math.nan  # yaw [rad] to face after the move (turns in place: the new yaw)
+
+
+# A waypoint closer than this to the agent is a turn in place: it has no direction of its own.
+IN_PLACE_M = 0.01
+
+
+def goal_heading(offset: np.ndarray, pose, turn: float | None = None) -> float:
+    """World yaw of a goal: the pose's yaw plus the turn of a discrete action, else the direction
+    of the agent-frame offset (the current yaw when the offset is too short to have one)."""
+    yaw = float(pose[3])
+    if turn is not None:
+        return math.remainder(yaw + turn, 2.0 * math.pi)
+    if math.hypot(float(offset[0]), float(offset[1])) < IN_PLACE_M:
+        return yaw
+    return math.remainder(yaw + math.atan2(float(offset[1]), float(offset[0])), 2.0 * math.pi)
 
 
 def agent_to_world(offsets: np.ndarray, pose) -> np.ndarray:
@@ -138,6 +154,7 @@ class NavigatorAgent:
         self.step += 1
         chosen = out.chosen[0].cpu().numpy().astype(np.float64)
         first = out.samples[0, :, 0].cpu().numpy().astype(np.float64)
+        turn = None if out.turn is None else float(out.turn[0])
         return Decision(
             waypoint_world=agent_to_world(chosen[0], pose),
             samples_world=agent_to_world(first, pose),
@@ -147,4 +164,5 @@ class NavigatorAgent:
             latency_s=time.perf_counter() - t0,
             waypoint_agent=chosen,
             predicted_distance_m=float(out.predicted_distance[0]),
+            heading_world=goal_heading(chosen[0], pose, turn),
         )

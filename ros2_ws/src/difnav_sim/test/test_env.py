@@ -54,6 +54,22 @@ def test_nan_goal_rejected_and_counted(env):
     assert env.stop().rejected_goals == 4
 
 
+def test_goal_at_the_agent_with_a_yaw_turns_in_place(env):
+    env.reset()
+    x, y, z, yaw = env.pose
+    outcome = env.step([x, y, z], yaw=yaw + 3 * math.pi / 2)
+    assert outcome.observation.pose[:3] == (x, y, z) and not outcome.collided
+    assert outcome.observation.pose[3] == pytest.approx(math.remainder(yaw - math.pi / 2, 2 * math.pi))
+    assert env.steps == 1 and len(env.trajectory) == 2
+    # A yaw of a goal that moves the agent is ignored: it faces the way it walked.
+    ahead = [x + 0.3 * math.cos(yaw), y + 0.3 * math.sin(yaw), z]
+    moved = env.step(ahead, yaw=yaw).observation.pose
+    assert moved[3] == pytest.approx(math.atan2(ahead[1] - y, ahead[0] - x), abs=1e-6)
+    with pytest.raises(InvalidGoalError, match="yaw"):
+        env.step([x, y, z], yaw=math.nan)
+    assert env.stop().rejected_goals == 1
+
+
 def test_long_goal_clipped(env):
     env.reset()
     x, y, z, yaw = env.pose

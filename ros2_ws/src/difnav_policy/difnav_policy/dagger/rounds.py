@@ -94,12 +94,12 @@ class RoundState:
 
 
 def train_round(bag_dirs, out: Path, init: Path | None, config: str, steps: int, seed: int,
-                device: str, num_threads: int | None = None) -> Path:
+                device: str, num_threads: int | None = None, lr: float = 1e-4) -> Path:
     from difnav_policy.training.train import train
 
     return Path(train(config=config, bag_dirs=[str(d) for d in bag_dirs], out=str(out),
                       init=str(init) if init else None, steps=steps, seed=seed, device=device,
-                      num_threads=num_threads))
+                      num_threads=num_threads, lr=lr))
 
 
 def run_rounds(args) -> Path:
@@ -134,7 +134,7 @@ def run_rounds(args) -> Path:
                                        checkpoint, round_dir, seed=args.seed + r)
         new_checkpoint = train_round(bag_dirs, round_dir / "checkpoint.pt", checkpoint,
                                      args.config, args.steps, args.seed + r, args.device,
-                                     args.num_threads)
+                                     args.num_threads, args.lr)
         entry = {"round": r, "alpha": alpha, "checkpoint": str(new_checkpoint),
                  "episodes": len(runs), "failures": failures,
                  "episodes_per_hour": 3600.0 * len(runs) / wall if wall else 0.0,
@@ -220,6 +220,7 @@ def parse_args(argv):
                        help="held-out episodes per scene category evaluated after each round (0: none)")
         r.add_argument("--num-threads", type=int, default=None,
                        help="torch CPU threads for fine-tuning (1 is fastest on a busy machine)")
+        r.add_argument("--lr", type=float, default=1e-4, help="peak learning rate of every training")
         if name == "run":
             r.add_argument("--init", type=Path, required=True, help="BC checkpoint")
             r.add_argument("--bags", nargs="*", default=[], help="earlier bags to aggregate")
@@ -263,7 +264,7 @@ def main(argv=None):
     bc = out / "bc.pt"
     if not bc.exists():
         train_round([demos], bc, None, args.config, args.bc_steps, args.seed, args.device,
-                    args.num_threads)
+                    args.num_threads, args.lr)
     args.init, args.bags = bc, [str(demos)]
     args.out = out / "dagger"
     last = run_rounds(args)
@@ -271,7 +272,7 @@ def main(argv=None):
     if not final.exists():
         round_bags = [demos] + [out / "dagger" / f"round_{r}" / "bags" for r in range(1, args.rounds + 1)]
         train_round(round_bags, final, last, args.config, args.final_steps, args.seed, args.device,
-                    args.num_threads)
+                    args.num_threads, args.lr)
     summary = evaluate(final, args.dataset, args.eval_split, out / "final_eval",
                        per_category=args.eval_per_category, seed=args.seed)
     print(report.markdown_table(summary))

@@ -1,5 +1,6 @@
 """`ros2 run difnav_policy ablations`: the paper's ablation study (history form, waypoint spacing,
-stop form, DAgger alpha) plus the action-head baseline of its multimodality claim.
+stop form, DAgger alpha) plus the action-head baselines: regression (its multimodality claim)
+and the CMA-style discrete low-level policy (FORWARD 0.25 m / TURN 15 degrees / STOP).
 
 Every variant is the base config with one JSON of DifNavConfig overrides
 (config/ablations/<family>-<variant>.json) on top, trained from the same expert demonstrations
@@ -61,7 +62,7 @@ FAMILIES = {
     "history": ("current_only", "sparse_4", "latest_5", "latest_3"),
     "spacing": ("0.25", "0.5", "1.0"),
     "stop": ("distance", "classification", "weighted_classification"),
-    "head": ("diffusion", "regression"),
+    "head": ("diffusion", "regression", "discrete"),
     "dagger": ("none", "0.10", "0.25", "0.50", "0.75"),
 }
 TITLES = {"history": "History form", "spacing": "Waypoint spacing [m]", "stop": "Stop form",
@@ -149,7 +150,7 @@ class Study:
     # -- models --------------------------------------------------------------------------------
     def train_spec(self, config: DifNavConfig, demos: Path) -> dict:
         return {"config": config.to_dict(), "demos": demos.parent.name,
-                "steps": self.args.steps, "seed": self.args.seed}
+                "steps": self.args.steps, "seed": self.args.seed, "lr": self.args.lr}
 
     def bc_model(self, config: DifNavConfig, demos: Path) -> Path:
         model_dir = self.out / "models" / digest(self.train_spec(config, demos))
@@ -158,7 +159,7 @@ class Study:
             model_dir.mkdir(parents=True, exist_ok=True)
             (model_dir / "spec.json").write_text(json.dumps(self.train_spec(config, demos), indent=2))
             train_round([demos], checkpoint, None, config, self.args.steps, self.args.seed,
-                        self.args.device, self.args.num_threads)
+                        self.args.device, self.args.num_threads, self.args.lr)
         return checkpoint
 
     def dagger_model(self, config: DifNavConfig, demos: Path, alpha: float) -> Path:
@@ -173,7 +174,7 @@ class Study:
                          episodes=self.args.round_episodes, alpha=alpha, alpha_decay=1.0,
                          config=config, steps=self.round_steps, device=self.args.device,
                          eval_split=self.args.eval_split, eval_per_category=0,
-                         num_threads=self.args.num_threads)
+                         num_threads=self.args.num_threads, lr=self.args.lr)
         return run_rounds(args)
 
     @property
@@ -199,7 +200,7 @@ class Study:
     # -- one variant ---------------------------------------------------------------------------
     def variant_spec(self, family: str, variant: str, config: DifNavConfig) -> dict:
         spec = {"config": config.to_dict(), "demo_episodes": self.demo_ids, "steps": self.args.steps,
-                "eval": self.eval_spec()}
+                "lr": self.args.lr, "eval": self.eval_spec()}
         if family == "dagger" and dagger_alpha(variant) is not None:
             spec["dagger"] = {"alpha": dagger_alpha(variant), "rounds": self.args.rounds,
                               "round_episodes": self.args.round_episodes,
@@ -320,6 +321,7 @@ def parse_args(argv):
     parser.add_argument("--demo-episodes", type=int, default=200,
                         help="expert demonstrations: the first N train episodes")
     parser.add_argument("--steps", type=int, default=6000, help="training steps of every variant")
+    parser.add_argument("--lr", type=float, default=1e-4, help="peak learning rate of every training")
     parser.add_argument("--eval-split", default="val_seen")
     parser.add_argument("--eval-per-category", type=int, default=4,
                         help="evaluation episodes per scene category")

@@ -60,7 +60,14 @@ def checkpoint_observation(checkpoint: Path) -> dict:
 
     config = read_checkpoint_config(checkpoint)
     return {"num_views": config.num_views, "height": config.rgb_hw[0], "width": config.rgb_hw[1],
-            "max_depth": config.max_depth, "oracle_radius": config.waypoint_spacing}
+            "max_depth": config.max_depth, "oracle_radius": config.waypoint_spacing,
+            "max_steps": LOW_LEVEL_MAX_STEPS if config.action_head == "discrete" else 0}
+
+
+# Decisions per episode of the discrete baseline (0.25 m / 15 degree actions) when --max-steps
+# is 0: four times DifNav's 75, so its path budget (up to 75 m straight ahead) exceeds DifNav's
+# 37.5 m; VLN-CE's 500 would only lengthen failures.
+LOW_LEVEL_MAX_STEPS = 300
 
 
 AGENTS = ("difnav", *BOUNDS)
@@ -74,7 +81,7 @@ def bound_observation(width: int | None = None, height: int | None = None) -> di
     if width < 1 or height < 1:
         raise ValueError(f"view size must be positive, got {width}x{height}")
     return {"num_views": 12, "height": height, "width": width, "max_depth": 10.0,
-            "oracle_radius": 0.5}
+            "oracle_radius": 0.5, "max_steps": 0}
 
 
 def agent_observation(agent: str, checkpoint: Path | None, width: int | None = None,
@@ -97,7 +104,7 @@ def simulator_params(dataset: Path, split: str, observation: dict, seed: int,
     return {"dataset": str(dataset), "split": split, "auto_start": False,
             "width": observation["width"], "height": observation["height"],
             "num_views": observation["num_views"], "max_depth": observation["max_depth"],
-            "seed": seed, "max_steps": max_steps}
+            "seed": seed, "max_steps": max_steps or observation.get("max_steps", 0)}
 
 
 def run_episodes(stack: Stack, episodes, split: str, timeout: float, progress: str,
@@ -204,7 +211,8 @@ def parse_args(argv):
     parser.add_argument("--plots", type=int, default=6, help="top-down PNGs of the first N episodes")
     parser.add_argument("--num-samples", type=int, default=8)
     parser.add_argument("--max-steps", type=int, default=0,
-                        help="decisions per episode before it ends (0: the simulator's, DifNav's 75)")
+                        help="decisions per episode before it ends (0: the simulator's, DifNav's 75; "
+                             f"{LOW_LEVEL_MAX_STEPS} for a discrete-action checkpoint)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--timeout", type=float, default=600.0, help="seconds per episode")
     return parser.parse_args(argv)

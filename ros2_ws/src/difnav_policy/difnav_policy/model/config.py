@@ -9,7 +9,7 @@ from typing import Any
 RGB_ENCODERS = ("efficientnet_lite0", "clip")
 DEPTH_ENCODERS = ("cnn", "resnet50")
 HISTORY_FORMS = ("latest", "sparse", "current_only")
-ACTION_HEADS = ("diffusion", "regression")
+ACTION_HEADS = ("diffusion", "regression", "discrete")
 STOP_MODES = ("distance", "classification", "weighted_classification")
 SAMPLE_SELECTIONS = ("medoid", "first", "random")
 SCHEDULERS = ("ddpm", "ddim")
@@ -69,6 +69,10 @@ class DifNavConfig:
     num_samples: int = 8
     sample_selection: str = "medoid"
     regression_hidden: int = 256
+    # action_head "discrete": the CMA-style low-level baseline (STOP / FORWARD / TURN_LEFT /
+    # TURN_RIGHT, VLN-CE's step sizes) instead of a waypoint; its classifier uses regression_hidden.
+    forward_step_m: float = 0.25
+    turn_angle_deg: float = 15.0
 
     # Distance / stop head. Target = clip(geodesic distance / distance_norm_m, 0, 1); stop when
     # the predicted normalised distance < stop_threshold (0.15 * 10 m = 1.5 m: half the 3 m
@@ -119,6 +123,11 @@ class DifNavConfig:
             raise ValueError(f"rgb_hw and depth_hw must be (height, width), got {self.rgb_hw}, {self.depth_hw}")
         if any(d % self.unet_groups for d in self.down_dims):
             raise ValueError(f"every down_dims entry {self.down_dims} must be divisible by unet_groups {self.unet_groups}")
+        if not (self.forward_step_m > 0 and 0 < self.turn_angle_deg < 180):
+            raise ValueError(f"forward_step_m must be > 0 and turn_angle_deg in (0, 180), got "
+                             f"{self.forward_step_m}, {self.turn_angle_deg}")
+        if self.action_head == "discrete" and self.horizon != 1:
+            raise ValueError(f"the discrete action head takes one action per decision; horizon must be 1, got {self.horizon}")
         if self.max_depth <= 0 or self.distance_norm_m <= 0:
             raise ValueError("max_depth and distance_norm_m must be > 0")
         if self.history_len < 0:

@@ -1,4 +1,5 @@
-"""DifNavPolicy: frozen encoders + state encoder + diffusion (or regression) head + distance head.
+"""DifNavPolicy: frozen encoders + state encoder + action head (diffusion; the regression and
+discrete baselines) + distance head.
 
 The trainable part works on frozen features, so a trainer can encode each panorama and each
 instruction once (encode_panorama_frozen / encode_instruction_frozen) and cache the results.
@@ -15,6 +16,7 @@ import torch.nn as nn
 
 from .config import DifNavConfig
 from .diffusion_head import DiffusionHead, select_sample
+from .discrete_head import STOP, DiscreteActionHead
 from .distance_head import DistanceHead
 from .encoders import (
     EfficientNetLite0Encoder,
@@ -39,6 +41,7 @@ class ActOutput:
     stop: torch.Tensor  # [B] bool
     stop_score: torch.Tensor  # [B] stop when stop_score < threshold
     threshold: float
+    turn: torch.Tensor | None = None  # [B] heading change [rad] (discrete head; None: face the waypoint)
 
 
 class DifNavPolicy(nn.Module):
@@ -57,6 +60,9 @@ class DifNavPolicy(nn.Module):
         self.state_encoder = StateEncoder(config, rgb_dim, depth_dim)
         if config.action_head == "diffusion":
             self.action_head = DiffusionHead.from_config(config)
+        elif config.action_head == "discrete":
+            self.action_head = DiscreteActionHead(config.hidden_size, config.regression_hidden,
+                                                  config.forward_step_m, config.turn_angle_deg)
         else:
             self.action_head = RegressionHead(config.hidden_size, config.horizon, 2, config.regression_hidden)
         self.distance_head = DistanceHead(config)
@@ -169,7 +175,10 @@ class DifNavPolicy(nn.Module):
         action = batch["action"].float()
         if action.shape[1:] != (self.config.horizon, 2):
             raise ValueError(f"action must be [B, {self.config.horizon}, 2], got {tuple(action.shape)}")
-        action_loss = self.action_head.loss(s, self.normalise_action(action), generator=generator)
+        if isinstance(self.action_head, DiscreteActionHead):
+            action_loss = self.action_head.loss(s, action, batch["stop"])
+        else:
+            action_loss = self.action_head.loss(s, self.normalise_action(action), generator=generator)
         dist_loss = self.distance_head.loss(self.distance_head(s), batch["distance"], batch["stop"])
         loss = action_loss + self.config.distance_loss_weight * dist_loss
         return {"loss": loss, "diffusion": action_loss.detach(), "distance": dist_loss.detach()}
@@ -182,6 +191,8 @@ class DifNavPolicy(nn.Module):
         self.eval()
         try:
             s = self.state(batch)
+            if isinstance(self.action_head, DiscreteActionHead):
+                return self._act_discrete(s, n)
             samples_norm = self.action_head.sample(s, n, generator=generator)
             samples = self.unnormalise_action(samples_norm)
             idx = select_sample(samples, self.config.sample_selection, generator=generator)
@@ -190,6 +201,15 @@ class DifNavPolicy(nn.Module):
         finally:
             self.train(was_training)
         return ActOutput(samples, chosen, metres, stop, score, float(self.distance_head.threshold))
+
+    def _act_discrete(self, s: torch.Tensor, n: int) -> ActOutput:
+        """The classifier's action; STOP ends the episode (as CMA), the distance head only
+        reports. The one action fills every sample slot."""
+        actions, offset, turn, margin = self.action_head.act(s)
+        chosen = offset[:, None]
+        metres, _, _ = self.distance_head.decide(self.distance_head(s))
+        return ActOutput(chosen[:, None].expand(-1, n, -1, -1).contiguous(), chosen, metres,
+                         actions == STOP, margin, 0.0, turn)
 
     def train(self, mode: bool = True) -> "DifNavPolicy":
         if mode and isinstance(self.action_head, DiffusionHead):

@@ -286,8 +286,11 @@ class DaggerExpertNode(Node):
             goal = PoseStamped()
             goal.header.stamp, goal.header.frame_id = now, frame
             goal.pose.position = decision.executed_waypoint
-            set_yaw(goal.pose.orientation, math.atan2(executed.waypoint[1] - pose[1],
-                                                      executed.waypoint[0] - pose[0]))
+            if mixed.expert_executed or entry.get("goal") is None:
+                set_yaw(goal.pose.orientation, math.atan2(executed.waypoint[1] - pose[1],
+                                                          executed.waypoint[0] - pose[0]))
+            else:  # the policy's goal as it was sent: its heading may be a turn in place
+                goal.pose.orientation = entry["goal"].pose.orientation
             self.record("/waypoint_goal", goal)
             self.goal_pub.publish(goal)
             self.waiting_since = time.monotonic()

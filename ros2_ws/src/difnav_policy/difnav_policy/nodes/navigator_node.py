@@ -122,7 +122,7 @@ class NavigatorNode(Node):
     def publish(self, decision, pose):
         self.outputs.publish(pose, self.odometry.header.frame_id or "odom", decision.stop,
                              decision.waypoint_world, decision.samples_world,
-                             decision.predicted_distance, decision.threshold)
+                             decision.predicted_distance, decision.threshold, decision.heading_world)
         if decision.stop:
             self.active = False
             self.get_logger().info(f"stop after {self.decisions} decisions "

@@ -28,7 +28,10 @@ class DecisionPublishers:
         self.samples = node.create_publisher(PoseArray, "candidate_waypoints", COMMAND_QOS)
 
     def publish(self, pose, frame: str, stop: bool, waypoint=None, samples=(),
-                predicted_distance: float = math.nan, threshold: float = math.nan) -> None:
+                predicted_distance: float = math.nan, threshold: float = math.nan,
+                heading: float = math.nan) -> None:
+        """heading: the goal's yaw (NaN: face the waypoint). A goal at the agent's own position
+        with a heading is a turn in place."""
         now = self.node.get_clock().now().to_msg()
         array = PoseArray()
         array.header.stamp, array.header.frame_id = now, frame
@@ -49,7 +52,7 @@ class DecisionPublishers:
         goal.header.stamp, goal.header.frame_id = now, frame
         goal.pose.position.x, goal.pose.position.y, goal.pose.position.z = (
             float(v) for v in waypoint)
-        set_yaw(goal.pose.orientation, _heading(waypoint, pose))
+        set_yaw(goal.pose.orientation, heading if math.isfinite(heading) else _heading(waypoint, pose))
         self.goal.publish(goal)
 
 

@@ -2,6 +2,8 @@
 
 Lock-step: exactly one /odom + /panorama after an episode starts and after each executed
 /waypoint_goal, so that training and evaluation are reproducible whatever the machine's speed.
+The agent walks to a goal's position and faces the way it walked; a goal at its own position
+turns it in place to the goal's orientation (discrete TURN actions).
 /stop (stop=true) ends the episode; every episode end publishes an EpisodeResult. Serves
 /start_episode and /oracle_waypoint. The environment itself is difnav_sim.tasks.env.VLNCEEnv.
 """
@@ -170,8 +172,11 @@ class SimulatorNode(Node):
             self.publish_observation(self.env.observation())
             return
         goal = (msg.pose.position.x, msg.pose.position.y, msg.pose.position.z)
+        q = msg.pose.orientation
+        # An all-zero quaternion carries no heading; any other gives the yaw of a turn in place.
+        yaw = messages.yaw_from_quaternion(q) if any((q.x, q.y, q.z, q.w)) else None
         try:
-            outcome = self.env.step(goal)
+            outcome = self.env.step(goal, yaw)
         except InvalidGoalError as error:
             self.get_logger().warning(f"goal rejected: {error}")
             self.publish_observation(self.env.observation())

@@ -46,6 +46,10 @@ class Observation(NamedTuple):
     pose: tuple  # (x, y, z_floor, yaw)
 
 
+# A goal closer than this to the agent has no direction of its own: with a yaw it is a turn in place.
+TURN_IN_PLACE_M = 0.01
+
+
 @dataclass
 class StepOutcome:
     observation: Observation
@@ -253,16 +257,24 @@ class VLNCEEnv:
         if self._done or self._episode is None:
             raise EpisodeNotRunningError(f"{what}: no episode running (call reset())")
 
-    def step(self, goal_xyz_world) -> StepOutcome:
-        """Walk toward a world-frame waypoint goal (clipped to max_step_length); one decision."""
+    def step(self, goal_xyz_world, yaw: float | None = None) -> StepOutcome:
+        """Walk toward a world-frame waypoint goal (clipped to max_step_length); one decision.
+        A goal within TURN_IN_PLACE_M of the agent with a yaw turns the agent in place to that
+        yaw (the discrete TURN actions); otherwise the agent faces the way it walked."""
         self._require_running("step")
         goal = np.asarray(goal_xyz_world, dtype=np.float64)
         if goal.shape != (3,) or not np.all(np.isfinite(goal)):
             self.rejected_goals += 1
             raise InvalidGoalError(f"waypoint goal must be a finite [x, y, z], got {goal_xyz_world!r}")
+        if yaw is not None and not math.isfinite(yaw):
+            self.rejected_goals += 1
+            raise InvalidGoalError(f"goal yaw must be finite, got {yaw!r}")
         x, y, z, _ = self._pose
         offset = goal[:2] - np.array([x, y])
         distance = float(np.hypot(*offset))
+        if yaw is not None and distance < TURN_IN_PLACE_M:
+            self._pose = (x, y, z, math.remainder(float(yaw), 2.0 * math.pi))
+            return self._count_step(collided=False, contacts=0, clipped=False)
         clipped = distance > self.max_step_length
         if clipped:
             goal = goal.copy()
@@ -270,14 +282,18 @@ class VLNCEEnv:
             self.clipped_goals += 1
         result = self._state.motion.step(self._pose, goal)
         self._pose = tuple(float(v) for v in result.pose)
+        return self._count_step(bool(result.collided), int(getattr(result, "contacts", int(result.collided))),
+                                bool(clipped))
+
+    def _count_step(self, collided: bool, contacts: int, clipped: bool) -> StepOutcome:
         self._trajectory.append(np.array(self._pose[:3]))
         self.steps += 1
-        if result.collided:
+        if collided:
             self.collisions += 1
-        self.contacts += int(getattr(result, "contacts", int(result.collided)))
+        self.contacts += contacts
         if self.steps >= self.max_steps:
             self.end("max_steps")
-        return StepOutcome(self.observation(), bool(result.collided), bool(clipped), self._done)
+        return StepOutcome(self.observation(), collided, clipped, self._done)
 
     def reject_goal(self, reason: str = "") -> None:
         """Count a waypoint goal refused before reaching step() (e.g. an unknown frame)."""
