@@ -53,6 +53,16 @@ def _as_pose_array(poses, name: str) -> np.ndarray:
     return arr
 
 
+PROGRESS_DIM = 2
+PROGRESS_STEP_SCALE = 75.0  # DifNav's decision limit
+
+
+def episode_progress(current_step: int, current_path_distance: float) -> list[float]:
+    """[decisions so far / 75, path length so far / 30 m]: how far the episode has come, the
+    input of config.episode_progress."""
+    return [float(current_step) / PROGRESS_STEP_SCALE, float(current_path_distance) / DISTANCE_SCALE_M]
+
+
 def history_geometry(
     current_pose,
     past_poses,
@@ -203,6 +213,7 @@ def build_policy_batch(
             [e.step for e in history_entries],
         )
     batch["history_geometry"] = torch.from_numpy(geom)[None]
+    batch["progress"] = torch.tensor([episode_progress(current_step, current_path_distance)])
     batch["headings"] = torch.as_tensor(np.asarray(headings, dtype=np.float32)).reshape(1, -1)
     tokens = instr["tokens"].detach().cpu().float()
     imask = instr["mask"].detach().cpu().bool()

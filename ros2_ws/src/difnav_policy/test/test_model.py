@@ -161,3 +161,17 @@ def test_bad_batch_is_rejected():
         policy.compute_loss({**batch, "history_mask": batch["history_mask"][:, :2]})
     with pytest.raises(ValueError, match="lacks 'action'"):
         policy.compute_loss({k: v for k, v in batch.items() if k != "action"})
+
+
+def test_episode_progress_reaches_the_state_only_when_configured():
+    batch = feature_batch()
+    batch["progress"] = torch.tensor([[0.0, 0.0], [0.5, 0.3], [1.0, 0.6]])
+    later = {**batch, "progress": batch["progress"] + 0.2}
+    for flag in (False, True):
+        policy = tiny_policy(episode_progress=flag).eval()
+        with torch.no_grad():
+            changed = not torch.allclose(policy.state(batch), policy.state(later))
+        assert changed == flag
+    policy = tiny_policy(episode_progress=True)
+    with pytest.raises(ValueError, match="progress"):
+        policy.state({k: v for k, v in batch.items() if k != "progress"})

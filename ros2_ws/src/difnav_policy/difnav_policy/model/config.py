@@ -54,6 +54,10 @@ class DifNavConfig:
     history_form: str = "latest"
     sparse_stride: int = 4
     max_step_embedding: int = 100
+    # Not in the paper: add the episode's progress (decisions and path length so far) to the
+    # current trajectory token. The paper's state only sees the last history_len points, so its
+    # distance head must judge from the images alone how far along the instruction it is.
+    episode_progress: bool = False
 
     # Action: next waypoint(s) (dx, dy) in the agent frame, metres.
     action_head: str = "diffusion"

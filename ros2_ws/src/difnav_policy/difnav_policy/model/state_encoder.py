@@ -10,6 +10,8 @@ of the number of decision steps since that point; 0 for the current point, whose
 instruction reaches the state even without any history.
 Cross-modal layers: T cross-attends to W_hat, then self-attention over [O'_t; T].
 S_t = the output of the current point's trajectory token (after a final LayerNorm).
+With config.episode_progress (not in the paper) the current token also gets
+LN(W_p [decisions / 75, path / 30 m]) of the whole episode so far.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from __future__ import annotations
 import torch
 import torch.nn as nn
 
-from ..history import HISTORY_GEOMETRY_DIM, STEP_SCALE
+from ..history import HISTORY_GEOMETRY_DIM, PROGRESS_DIM, STEP_SCALE
 from .config import DifNavConfig
 from .encoders import MINILM_DIM, DepthCNN
 
@@ -96,6 +98,7 @@ class StateEncoder(nn.Module):
         self.geometry_proj = LinearLN(HISTORY_GEOMETRY_DIM, d)
         self.step_embedding = nn.Embedding(config.max_step_embedding, d)
         self.modality_embedding = nn.Embedding(2, d)
+        self.progress_proj = LinearLN(PROGRESS_DIM, d) if config.episode_progress else None
         self.cross_layers = nn.ModuleList(CrossModalLayer(config) for _ in range(config.cross_modal_layers))
         self.out_norm = nn.LayerNorm(d)
 
@@ -155,6 +158,12 @@ class StateEncoder(nn.Module):
         all_geom = torch.cat([current_geom, geom], dim=1)
         steps = (all_geom[..., 4] * STEP_SCALE).round().long().clamp(0, self.config.max_step_embedding - 1)
         traj = pooled + self.geometry_proj(all_geom) + self.step_embedding(steps) + self.modality_embedding.weight[1]
+        if self.progress_proj is not None:
+            progress = batch.get("progress")
+            if progress is None or progress.shape != (b, PROGRESS_DIM):
+                raise ValueError(f"episode_progress needs progress [{b}, {PROGRESS_DIM}], got "
+                                 f"{None if progress is None else tuple(progress.shape)}")
+            traj = torch.cat([traj[:, :1] + self.progress_proj(progress.float())[:, None], traj[:, 1:]], dim=1)
         pano = pano_now + self.modality_embedding.weight[0]
         traj_pad = ~valid
 
