@@ -48,10 +48,10 @@ def test_stop_and_head_ablations_write_tables_and_charts(tiny_dataset, tmp_path,
         assert [r.split("|")[1].strip() for r in rows] == list(FAMILIES[family])
         for row in rows:
             cells = [c.strip() for c in row.strip("|").split("|")]
-            sr, spl, ne, ndtw = map(float, cells[1:5])
-            assert 0 <= sr <= 100 and 0 <= spl <= 100 and ne >= 0 and 0 <= ndtw <= 100
+            sr, spl, osr, ne, ndtw = map(float, cells[1:6])
+            assert 0 <= sr <= osr <= 100 and 0 <= spl <= sr and ne >= 0 and 0 <= ndtw <= 100
             paper = PAPER[family].get(cells[0])
-            assert cells[5:] == ([f"{paper['SR']:.1f}", f"{paper['SPL']:.1f}"] if paper else ["-", "-"])
+            assert cells[6:] == ([f"{paper['SR']:.1f}", f"{paper['SPL']:.1f}"] if paper else ["-", "-"])
         assert all(row in combined for row in rows)
     assert "| regression |" in combined and re.search(r"\| regression \|.*\| - \| - \|", combined)
     stop = json.loads((out / "results" / "stop" / "classification.json").read_text())

@@ -67,7 +67,7 @@ FAMILIES = {
 }
 TITLES = {"history": "History form", "spacing": "Waypoint spacing [m]", "stop": "Stop form",
           "head": "Action head", "dagger": "DAgger alpha"}
-TABLE_METRICS = ("SR", "SPL", "NE", "nDTW")
+TABLE_METRICS = ("SR", "SPL", "OSR", "NE", "nDTW")
 PAPER_METRICS = ("SR", "SPL")
 
 
@@ -365,7 +365,7 @@ def main(argv=None) -> int:
                 f"{args.eval_split} with {args.eval_per_category} episode(s) per scene category"
                 + (f"; DAgger: {args.rounds} rounds x {args.round_episodes} episodes, "
                    f"{study.round_steps} steps each" if "dagger" in families else "")
-                + f". Base config: {args.base_config}. SR, SPL, nDTW in %, NE in m; "
+                + f". Base config: {args.base_config}. SR, SPL, OSR, nDTW in %, NE in m; "
                 "paper: R2R-CE val_seen.")
     results = {f: {} for f in families}
     with tqdm(plan, desc="ablations", unit="variant") as bar:
