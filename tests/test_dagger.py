@@ -129,3 +129,33 @@ def test_simulator_death_mid_episode_is_survived(tiny_dataset, tmp_path):
     records = [read_episode_bag(b) for b in list_episode_bags(bag_dir)]
     assert len(records) == 3, "the interrupted episode's bag is closed and kept"
     assert sum(r.result is None for r in records) == 1
+
+
+def always_stopping_checkpoint(checkpoint, out):
+    """The checkpoint with stop_threshold 1: its normalised distance (a sigmoid) is always
+    below it, so the policy proposes STOP at every decision."""
+    from dataclasses import replace
+
+    from difnav_policy.checkpoint import load_checkpoint, save_checkpoint
+    from difnav_policy.model import DifNavPolicy
+
+    policy, extra = load_checkpoint(checkpoint)
+    stopping = DifNavPolicy(replace(policy.config, stop_threshold=1.0))
+    stopping.load_state_dict(policy.state_dict())
+    return save_checkpoint(out, stopping, extra)
+
+
+def test_an_expert_override_of_the_policy_stop_continues_the_episode(tiny_dataset, tiny_checkpoint,
+                                                                      tmp_path):
+    # The policy stops at every decision; with alpha 0.5 the expert replaces about half of those
+    # stops by its waypoint, and the navigator must go on deciding until a stop is executed.
+    checkpoint = always_stopping_checkpoint(tiny_checkpoint, tmp_path / "stopping.pt")
+    runs, failures, _ = collect(tiny_dataset, "train", train_ids(tiny_dataset, 2), tmp_path / "bags",
+                                0.5, checkpoint, tmp_path, observation=OBSERVATION, max_steps=30,
+                                timeout=60)
+    assert not failures and len(runs) == 2, failures
+    decisions = [d for bag in list_episode_bags(tmp_path / "bags") for d in read_episode_bag(bag).decisions]
+    assert all(d.policy_stop for d in decisions)
+    overridden = [d for d in decisions if d.expert_executed and not d.executed_stop]
+    assert overridden, "with alpha 0.5 over several decisions the expert overrides some stop"
+    assert all(run.result["end_reason"] == "stop" for run in runs)

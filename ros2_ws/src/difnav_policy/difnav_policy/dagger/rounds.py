@@ -50,7 +50,9 @@ def collect(dataset: Path, split: str, episode_ids, bag_dir: Path, alpha: float,
         stack.start("simulator", "difnav_sim", "simulator", params=sim_params)
         if checkpoint is not None:
             stack.start("navigator", "difnav_policy", "navigator",
-                        params={"checkpoint": str(checkpoint), "seed": seed},
+                        # The expert may replace a stop by its waypoint: the episode goes on.
+                        params={"checkpoint": str(checkpoint), "seed": seed,
+                                "idle_after_stop": False},
                         remaps={"waypoint_goal": "policy/waypoint_goal", "stop": "policy/stop"})
         stack.start("dagger_expert", "difnav_policy", "dagger_expert",
                     params={"alpha": float(alpha), "bag_dir": str(bag_dir), "seed": seed,

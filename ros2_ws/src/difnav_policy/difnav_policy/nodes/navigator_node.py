@@ -12,6 +12,7 @@ import sys
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
+from rclpy.time import Time
 from std_msgs.msg import String
 
 from difnav_msgs.msg import EpisodeResult, Panorama
@@ -42,6 +43,10 @@ class NavigatorNode(Node):
             description="longer instructions are truncated (the tokenizer keeps 80 tokens anyway)"))
         self.declare_parameter("sensor_qos", False, ParameterDescriptor(
             description="subscribe panoramas with sensor-data (best effort) QoS, for robots"))
+        self.declare_parameter("idle_after_stop", True, ParameterDescriptor(
+            description="go idle after deciding to stop until the next instruction; false: keep "
+                        "deciding on later panoramas until /episode_result (DAgger, where the "
+                        "expert may override the stop and the episode goes on)"))
 
         path = self.get_parameter("checkpoint").value
         device = self.get_parameter("device").value
@@ -67,6 +72,7 @@ class NavigatorNode(Node):
         self.panorama = None
         self.gate = PanoramaGate(self)
         self.active = False
+        self.instruction_time = None
         self.decisions = 0
 
     # Callbacks only store the newest message; decide() runs when everything it needs is there.
@@ -80,12 +86,18 @@ class NavigatorNode(Node):
             self.get_logger().warning(f"instruction of {len(text)} characters truncated to {limit}")
             text = text[:limit]
         self.agent.reset(text)
+        self.instruction_time = self.get_clock().now()
         self.active = True
         self.decisions = 0
         self.get_logger().info(f"new instruction, new episode: {text[:120]!r}")
         self.decide()
 
     def on_episode_result(self, msg: EpisodeResult):
+        # The result of the previous episode may arrive after the next instruction (two
+        # publishers, no order between them): it must not end the new episode.
+        stamp = Time.from_msg(msg.header.stamp)
+        if self.instruction_time is not None and 0 < stamp.nanoseconds < self.instruction_time.nanoseconds:
+            return
         if self.active:
             self.get_logger().info(f"episode {msg.episode_id} ended by the simulator "
                                    f"({msg.end_reason}); waiting for the next instruction")
@@ -124,7 +136,7 @@ class NavigatorNode(Node):
                              decision.waypoint_world, decision.samples_world,
                              decision.predicted_distance, decision.threshold, decision.heading_world)
         if decision.stop:
-            self.active = False
+            self.active = not self.get_parameter("idle_after_stop").value
             self.get_logger().info(f"stop after {self.decisions} decisions "
                                    f"(predicted {decision.predicted_distance:.3f} < "
                                    f"{decision.threshold:.3f})")
