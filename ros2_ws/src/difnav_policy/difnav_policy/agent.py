@@ -66,10 +66,28 @@ def agent_to_world(offsets: np.ndarray, pose) -> np.ndarray:
     return out
 
 
+def resize_views(views: np.ndarray, hw) -> np.ndarray:
+    """[V, H, W, 3] uint8 rgb (antialiased bilinear) or [V, H, W] float depth (area average when
+    shrinking, nearest when enlarging, so no depth is invented between surfaces) -> [V, *hw, ...]."""
+    tensor = torch.from_numpy(np.ascontiguousarray(views))
+    size = (int(hw[0]), int(hw[1]))
+    if views.ndim == 4:
+        x = tensor.permute(0, 3, 1, 2).float()
+        x = torch.nn.functional.interpolate(x, size=size, mode="bilinear", antialias=True,
+                                            align_corners=False)
+        return x.round().clamp(0, 255).to(torch.uint8).permute(0, 2, 3, 1).contiguous().numpy()
+    x = tensor[:, None].float()
+    shrink = views.shape[1] >= size[0] and views.shape[2] >= size[1]
+    x = torch.nn.functional.interpolate(x, size=size, mode="area" if shrink else "nearest")
+    return x[:, 0].numpy()
+
+
 class NavigatorAgent:
     def __init__(self, policy: DifNavPolicy, device: str = "cpu", num_samples: int = 8, seed: int | None = None,
-                 optimize: bool = True):
-        """optimize: trace the U-Net and EfficientNet for speed (a few seconds at the first decision)."""
+                 optimize: bool = True, logger=None):
+        """optimize: trace the U-Net and EfficientNet for speed (a few seconds at the first decision).
+        logger: anything with info(str) and warning(str), e.g. a ROS node's logger."""
+        self.log = log if logger is None else logger
         if num_samples < 1:
             raise ValueError(f"num_samples must be >= 1, got {num_samples}")
         self.policy = policy.to(device).eval()
@@ -90,6 +108,7 @@ class NavigatorAgent:
         self.path_distance = 0.0
         self._last_position: np.ndarray | None = None
         self.invalid_depth_count = 0
+        self._resized_from: set = set()
 
     def reset(self, instruction: str) -> None:
         if not isinstance(instruction, str) or not instruction.strip():
@@ -114,14 +133,14 @@ class NavigatorAgent:
             raise InvalidObservationError(f"rgb must be uint8, got {rgb.dtype}")
         if rgb.ndim != 4 or rgb.shape[0] != v or rgb.shape[3] != 3:
             raise InvalidObservationError(f"rgb must be [{v}, H, W, 3] (the checkpoint's {v} views), got {rgb.shape}")
-        if tuple(rgb.shape[1:3]) != tuple(cfg.rgb_hw):
-            raise InvalidObservationError(f"rgb resolution {rgb.shape[1:3]} differs from the checkpoint's {tuple(cfg.rgb_hw)}")
+        if min(rgb.shape[1:3]) < 1:
+            raise InvalidObservationError(f"rgb views are empty: {rgb.shape}")
         if not np.issubdtype(depth.dtype, np.floating):
             raise InvalidObservationError(f"depth must be float metres, got {depth.dtype}")
         if depth.ndim != 3 or depth.shape[0] != v:
             raise InvalidObservationError(f"depth must be [{v}, H, W], got {depth.shape}")
-        if tuple(depth.shape[1:3]) != tuple(cfg.depth_hw):
-            raise InvalidObservationError(f"depth resolution {depth.shape[1:3]} differs from the checkpoint's {tuple(cfg.depth_hw)}")
+        if min(depth.shape[1:3]) < 1:
+            raise InvalidObservationError(f"depth views are empty: {depth.shape}")
         if headings.shape != (v,) or not np.all(np.isfinite(headings)):
             raise InvalidObservationError(f"headings must be {v} finite angles, got {headings}")
         if pose.shape != (4,) or not np.all(np.isfinite(pose)):
@@ -129,10 +148,24 @@ class NavigatorAgent:
         bad = ~np.isfinite(depth)
         if bad.any():
             self.invalid_depth_count += 1
-            log.warning("depth has %d NaN/inf pixels; replaced by max depth %.1f m (%d panoramas so far)",
-                        int(bad.sum()), cfg.max_depth, self.invalid_depth_count)
+            self.log.warning(f"depth has {int(bad.sum())} NaN/inf pixels; replaced by max depth "
+                             f"{cfg.max_depth:.1f} m ({self.invalid_depth_count} panoramas so far)")
             depth = np.where(bad, cfg.max_depth, depth)
-        return rgb, depth.astype(np.float32), headings, pose
+        rgb = self._fit("rgb", rgb, cfg.rgb_hw)
+        depth = self._fit("depth", depth.astype(np.float32, copy=False), cfg.depth_hw)
+        return rgb, depth, headings, pose
+
+    def _fit(self, what: str, views: np.ndarray, hw) -> np.ndarray:
+        """Resize views to the checkpoint's resolution (a robot camera never matches a
+        checkpoint); logged once per source resolution."""
+        if tuple(views.shape[1:3]) == tuple(hw):
+            return views
+        key = (what, tuple(views.shape[1:3]))
+        if key not in self._resized_from:
+            self._resized_from.add(key)
+            self.log.info(f"{what} views of {views.shape[2]}x{views.shape[1]} are resized to the "
+                          f"checkpoint's {hw[1]}x{hw[0]}")
+        return resize_views(views, hw)
 
     def decide(self, rgb, depth, headings, pose) -> Decision:
         if self._instr is None:

@@ -100,8 +100,8 @@ def test_agent_rejects_bad_observations_and_repairs_depth(agent):
     rgb, depth, headings = observation(9)
     with pytest.raises(InvalidObservationError, match="views"):
         agent.decide(rgb[:3], depth[:3], headings[:3], (0, 0, 0, 0))
-    with pytest.raises(InvalidObservationError, match="resolution"):
-        agent.decide(rgb[:, :16], depth, headings, (0, 0, 0, 0))
+    with pytest.raises(InvalidObservationError, match="empty"):
+        agent.decide(rgb[:, :0], depth, headings, (0, 0, 0, 0))
     with pytest.raises(InvalidObservationError, match="uint8"):
         agent.decide(rgb.astype(np.float32), depth, headings, (0, 0, 0, 0))
     with pytest.raises(InvalidObservationError, match="float"):
@@ -123,3 +123,44 @@ def test_agent_is_reproducible_with_a_seed(agent):
         runs.append([a.decide(*observation(s), (0, 0, 0, 0)).samples_world for s in range(2)])
     np.testing.assert_array_equal(runs[0][0], runs[1][0])
     np.testing.assert_array_equal(runs[0][1], runs[1][1])
+
+
+class _Logger:
+    def __init__(self):
+        self.lines = []
+
+    def info(self, text):
+        self.lines.append(text)
+
+    warning = info
+
+
+def test_agent_resizes_any_resolution_to_the_checkpoint_and_says_so_once(agent):
+    logger = _Logger()
+    agent.log = logger
+    agent.reset("Walk forward.")
+    rgb, depth, headings = observation(9)
+    hw = tuple(agent.config.rgb_hw)
+    big_rgb = np.repeat(np.repeat(rgb, 3, axis=1), 3, axis=2)
+    big_depth = np.repeat(np.repeat(depth, 3, axis=1), 3, axis=2)
+    for _ in range(2):
+        d = agent.decide(big_rgb, big_depth, headings, (0, 0, 0, 0))
+        assert np.all(np.isfinite(d.waypoint_world))
+    assert len([l for l in logger.lines if "resized" in l]) == 2  # rgb and depth, once each
+    assert f"{hw[1]}x{hw[0]}" in logger.lines[0]
+
+
+def test_resize_views_keeps_values_and_shapes():
+    from difnav_policy.agent import resize_views
+
+    rgb = np.zeros((12, 96, 96, 3), dtype=np.uint8)
+    rgb[:, :, :48] = 200
+    out = resize_views(rgb, (32, 32))
+    assert out.shape == (12, 32, 32, 3) and out.dtype == np.uint8
+    assert out[:, :, :15].min() == 200 and out[:, :, 17:].max() == 0
+    depth = np.full((12, 96, 96), 2.0, dtype=np.float32)
+    depth[:, :, 48:] = 6.0
+    small = resize_views(depth, (32, 32))
+    assert small.shape == (12, 32, 32) and small[0, 0, 0] == 2.0 and small[0, 0, -1] == 6.0
+    large = resize_views(depth[:, :16, :16], (64, 64))  # enlarging: nearest, no invented depths
+    assert set(np.unique(large)) <= {2.0, 6.0}

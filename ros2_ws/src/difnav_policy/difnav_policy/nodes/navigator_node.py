@@ -54,7 +54,7 @@ class NavigatorNode(Node):
         seed = self.get_parameter("seed").value
         self.agent = NavigatorAgent(policy, device=device,
                                     num_samples=self.get_parameter("num_samples").value,
-                                    seed=None if seed < 0 else seed)
+                                    seed=None if seed < 0 else seed, logger=self.get_logger())
         self.get_logger().info(f"loaded checkpoint {path} ({extra.get('description', 'DifNav')}) "
                                f"on {device}")
 
