@@ -32,12 +32,30 @@ def dataset_split_file(dataset: Path, split: str) -> Path:
     return path
 
 
+def route_balanced(episodes) -> list:
+    """Episodes reordered so that every route (trajectory) comes once before any comes twice,
+    categories interleaved: the first N then cover as many routes as N can."""
+    by_category: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
+    for episode in episodes:
+        route = str(episode.trajectory_id) if episode.trajectory_id not in (None, "") else str(episode.episode_id)
+        by_category[episode.scene_category or "user"][route].append(episode)
+    per_category = []
+    for routes in by_category.values():
+        rounds = max(len(members) for members in routes.values())
+        per_category.append([members[k] for k in range(rounds) for members in routes.values()
+                             if k < len(members)])
+    longest = max((len(c) for c in per_category), default=0)
+    return [c[i] for i in range(longest) for c in per_category if i < len(c)]
+
+
 def select_episodes(dataset: Path, split: str, per_category: int | None, limit: int | None,
                     episode_ids=None):
+    """The episodes to run: the given ids in order, else the whole split; --per-category N and
+    --episodes N pick route-balanced subsets (one instruction per route before a second one)."""
     from difnav_sim.tasks.episode import load_r2r
 
     r2r = load_r2r(dataset_split_file(dataset, split))
-    episodes = list(r2r)
+    episodes = route_balanced(list(r2r))
     if episode_ids:
         wanted = [str(e) for e in episode_ids]
         missing = [e for e in wanted if e not in r2r]
@@ -48,7 +66,7 @@ def select_episodes(dataset: Path, split: str, per_category: int | None, limit: 
         by_category = defaultdict(list)
         for episode in episodes:
             by_category[episode.scene_category or "user"].append(episode)
-        episodes = [e for members in by_category.values() for e in members[:per_category]]
+        episodes = route_balanced([e for members in by_category.values() for e in members[:per_category]])
     if limit:
         episodes = episodes[:limit]
     return r2r, episodes
@@ -204,8 +222,8 @@ def parse_args(argv):
                         help="dataset directory or split file (default: the procedural default)")
     parser.add_argument("--split", default="val_seen")
     parser.add_argument("--per-category", type=int, default=None,
-                        help="first N episodes of each scene category")
-    parser.add_argument("--episodes", type=int, default=None, help="at most N episodes")
+                        help="N episodes of each scene category, route-balanced (one instruction per route first)")
+    parser.add_argument("--episodes", type=int, default=None, help="at most N episodes, route-balanced")
     parser.add_argument("--episode-ids", nargs="*", default=None)
     parser.add_argument("--out", type=Path, default=Path("out/evaluate"))
     parser.add_argument("--plots", type=int, default=6, help="top-down PNGs of the first N episodes")

@@ -19,7 +19,8 @@ TABLE_METRICS = (("TL", "trajectory_length", 1.0), ("NE", "navigation_error", 1.
 def episode_rows(runs) -> list[dict]:
     rows = []
     for run in runs:
-        row = {"episode_id": run.episode_id, "scene_id": run.scene_id,
+        row = {"episode_id": run.episode_id, "trajectory_id": getattr(run, "trajectory_id", ""),
+               "scene_id": run.scene_id,
                "scene_category": run.scene_category or "user", "instruction": run.instruction,
                "wall_time_s": round(run.wall_time_s, 3)}
         row.update({k: (float(v) if isinstance(v, (float, np.floating)) else v)
@@ -28,28 +29,56 @@ def episode_rows(runs) -> list[dict]:
     return rows
 
 
+# Rates reported with a 95 % Wilson score interval (sound at the small counts evaluated here).
+INTERVAL_METRICS = (("SR", "success"), ("OSR", "oracle_success"))
+WILSON_Z = 1.959964
+
+
+def wilson_interval(successes: float, n: int, z: float = WILSON_Z) -> tuple[float, float]:
+    """95 % Wilson score interval of a binomial rate, in [0, 1]."""
+    if n <= 0:
+        return 0.0, 1.0
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
 def summarise(rows: list[dict], group_key: str = "scene_category") -> dict[str, dict]:
-    """Mean of every table metric per group, plus an 'all' row."""
+    """Mean of every table metric per group, plus an 'all' row; SR and OSR also get their 95 %
+    Wilson interval (`SR_low`, `SR_high`), and `routes` counts the distinct trajectories."""
     groups = defaultdict(list)
     for row in rows:
         groups[row[group_key]].append(row)
         groups["all"].append(row)
     summary = {}
     for name, members in sorted(groups.items(), key=lambda kv: (kv[0] == "all", kv[0])):
-        summary[name] = {"episodes": len(members)}
+        summary[name] = {"episodes": len(members),
+                         "routes": len({m.get("trajectory_id") or m["episode_id"] for m in members})}
         for label, key, scale in TABLE_METRICS:
             summary[name][label] = float(np.mean([float(m[key]) for m in members])) * scale
+        for label, key in INTERVAL_METRICS:
+            low, high = wilson_interval(sum(float(m[key]) > 0.5 for m in members), len(members))
+            summary[name][f"{label}_low"], summary[name][f"{label}_high"] = 100.0 * low, 100.0 * high
     return summary
 
 
 def markdown_table(summary: dict[str, dict], title: str = "category") -> str:
+    """Per-group metrics; SR and OSR with their 95 % Wilson interval in brackets."""
     labels = [label for label, _, _ in TABLE_METRICS]
-    lines = [f"| {title} | episodes | " + " | ".join(labels) + " |",
-             "|---|---:|" + "---:|" * len(labels)]
+    lines = [f"| {title} | episodes | routes | " + " | ".join(labels) + " |",
+             "|---|---:|---:|" + "---:|" * len(labels)]
+
+    def cell(values, label):
+        if label in ("TL", "NE", "Coll."):
+            return f"{values[label]:.2f}"
+        if f"{label}_low" in values:
+            return f"{values[label]:.1f} [{values[label + '_low']:.0f}, {values[label + '_high']:.0f}]"
+        return f"{values[label]:.1f}"
+
     for name, values in summary.items():
-        lines.append(f"| {name} | {values['episodes']} | " +
-                     " | ".join(f"{values[label]:.2f}" if label in ("TL", "NE", "Coll.")
-                                else f"{values[label]:.1f}" for label in labels) + " |")
+        lines.append(f"| {name} | {values['episodes']} | {values.get('routes', '-')} | " +
+                     " | ".join(cell(values, label) for label in labels) + " |")
     return "\n".join(lines)
 
 

@@ -25,6 +25,7 @@ class EpisodeRun:
     trajectory: np.ndarray
     samples: list = field(default_factory=list)
     wall_time_s: float = 0.0
+    trajectory_id: str = ""
 
 
 def _points(points) -> np.ndarray:
@@ -132,7 +133,7 @@ class EpisodeRunner:
             reference_path=_points(info.reference_path),
             result={name: getattr(result, name) for name in RESULT_FIELDS},
             trajectory=_points(result.trajectory), samples=list(self.samples),
-            wall_time_s=time.monotonic() - began)
+            wall_time_s=time.monotonic() - began, trajectory_id=info.trajectory_id)
 
     def close(self) -> None:
         self.node.destroy_node()

@@ -1,0 +1,48 @@
+"""Evaluation reporting: route-balanced episode choice and Wilson intervals."""
+
+from types import SimpleNamespace
+
+import pytest
+
+from difnav_policy.evaluation.evaluate import route_balanced
+from difnav_policy.evaluation.report import markdown_table, summarise, wilson_interval
+
+
+def _episode(i, route, category):
+    return SimpleNamespace(episode_id=str(i), trajectory_id=str(route), scene_category=category)
+
+
+def test_route_balanced_takes_one_instruction_per_route_before_a_second():
+    # 3 instructions per route stored in a row, as the datasets store them.
+    episodes = [_episode(3 * r + k, r, "open_area" if r < 3 else "stairs") for r in range(6) for k in range(3)]
+    order = route_balanced(episodes)
+    assert sorted(e.episode_id for e in order) == sorted(e.episode_id for e in episodes)
+    first = order[:6]
+    assert len({e.trajectory_id for e in first}) == 6  # every route once
+    assert [e.scene_category for e in order[:4]] == ["open_area", "stairs", "open_area", "stairs"]
+    open_area = [e for e in order if e.scene_category == "open_area"]
+    assert [e.trajectory_id for e in open_area[:4]] == ["0", "1", "2", "0"]
+    assert [int(e.episode_id) % 3 for e in open_area] == [0, 0, 0, 1, 1, 1, 2, 2, 2]
+
+
+def test_wilson_interval_matches_the_textbook_values():
+    low, high = wilson_interval(5, 24)
+    assert low == pytest.approx(0.0924, abs=1e-3) and high == pytest.approx(0.4047, abs=1e-3)
+    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == pytest.approx(1.0)
+    low, high = wilson_interval(0, 10)
+    assert high == pytest.approx(0.2775, abs=1e-3)
+
+
+def test_summary_counts_routes_and_prints_intervals():
+    rows = []
+    for i in range(6):
+        rows.append({"episode_id": str(i), "trajectory_id": str(i // 3), "scene_category": "open_area",
+                     "trajectory_length": 5.0, "navigation_error": 1.0, "oracle_success": 1.0,
+                     "success": float(i % 2), "spl": 0.5, "ndtw": 0.5, "sdtw": 0.2, "collisions": 0})
+    summary = summarise(rows)
+    assert summary["all"]["routes"] == 2 and summary["all"]["episodes"] == 6
+    assert summary["all"]["SR"] == pytest.approx(50.0)
+    assert summary["all"]["SR_low"] < 50.0 < summary["all"]["SR_high"]
+    assert summary["all"]["OSR_high"] == pytest.approx(100.0)
+    table = markdown_table(summary)
+    assert "| routes |" in table and "50.0 [19, 81]" in table
