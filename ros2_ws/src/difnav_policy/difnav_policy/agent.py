@@ -103,6 +103,7 @@ class NavigatorAgent:
             self.generator.seed()
         self.history = HistoryBuffer(self.config.history_len, self.config.history_form, self.config.sparse_stride)
         self.instruction: str | None = None
+        self.goal: np.ndarray | None = None
         self._instr = None
         self.step = 0
         self.path_distance = 0.0
@@ -110,9 +111,14 @@ class NavigatorAgent:
         self.invalid_depth_count = 0
         self._resized_from: set = set()
 
-    def reset(self, instruction: str) -> None:
+    def reset(self, instruction: str, goal=None) -> None:
+        """goal: world (x, y, z) of the episode's goal, for a privileged_goal checkpoint only."""
         if not isinstance(instruction, str) or not instruction.strip():
             raise ValueError("instruction must be a non-empty string")
+        if self.config.privileged_goal and goal is None:
+            raise ValueError("this checkpoint is a point-goal diagnosis control (privileged_goal): "
+                             "it needs the episode's goal, which only in-process evaluation gives")
+        self.goal = None if goal is None else np.asarray(goal, dtype=np.float64).reshape(3)
         self.instruction = instruction
         enc = self.policy.encode_instruction_frozen([instruction])
         self._instr = {"tokens": enc["tokens"][0], "mask": enc["mask"][0]}
@@ -180,7 +186,7 @@ class NavigatorAgent:
         )
         batch = build_policy_batch(
             feats, self.history.select(), headings, self._instr, pose, self.path_distance, self.step,
-            self.config.effective_history_len,
+            self.config.effective_history_len, goal=self.goal,
         )
         out = self.policy.act(batch, num_samples=self.num_samples, generator=self.generator)
         self.history.push({k: v[0] for k, v in feats.items()}, pose, self.path_distance, self.step)

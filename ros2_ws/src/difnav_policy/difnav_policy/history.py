@@ -17,6 +17,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
+import math
+
 import numpy as np
 import torch
 
@@ -55,6 +57,20 @@ def _as_pose_array(poses, name: str) -> np.ndarray:
 
 PROGRESS_DIM = 2
 PROGRESS_STEP_SCALE = 75.0  # DifNav's decision limit
+
+
+GOAL_DIM = 3
+GOAL_SCALE_M = 10.0
+
+
+def goal_vector(goal_xyz, pose) -> list[float]:
+    """[forward / 10 m, left / 10 m, straight-line distance / 10 m] of the goal in the agent
+    frame: the privileged input of config.privileged_goal (the point-goal control)."""
+    x, y, _, yaw = (float(v) for v in pose)
+    dx, dy = float(goal_xyz[0]) - x, float(goal_xyz[1]) - y
+    c, s = math.cos(yaw), math.sin(yaw)
+    forward, left = c * dx + s * dy, -s * dx + c * dy
+    return [forward / GOAL_SCALE_M, left / GOAL_SCALE_M, math.hypot(dx, dy) / GOAL_SCALE_M]
 
 
 def episode_progress(current_step: int, current_path_distance: float) -> list[float]:
@@ -166,6 +182,7 @@ def build_policy_batch(
     action=None,
     distance: float | None = None,
     stop: bool | None = None,
+    goal=None,
 ) -> dict[str, torch.Tensor]:
     """The batch dict of DifNavPolicy.compute_loss / act for one sample (batch axis of size 1).
 
@@ -214,6 +231,8 @@ def build_policy_batch(
         )
     batch["history_geometry"] = torch.from_numpy(geom)[None]
     batch["progress"] = torch.tensor([episode_progress(current_step, current_path_distance)])
+    if goal is not None:
+        batch["goal"] = torch.tensor([goal_vector(goal, current_pose)], dtype=torch.float32)
     batch["headings"] = torch.as_tensor(np.asarray(headings, dtype=np.float32)).reshape(1, -1)
     tokens = instr["tokens"].detach().cpu().float()
     imask = instr["mask"].detach().cpu().bool()

@@ -203,7 +203,7 @@ class PolicySampleDataset(torch.utils.data.Dataset):
             current, history, d.headings,
             {"tokens": feats.instr_tokens, "mask": feats.instr_mask},
             d.pose, s.path_distance, d.step, self.history_len,
-            action=s.action, distance=s.distance, stop=s.stop,
+            action=s.action, distance=s.distance, stop=s.stop, goal=record.goal,
         )
 
     collate = staticmethod(collate_policy_batches)

@@ -58,6 +58,10 @@ class DifNavConfig:
     # current trajectory token. The paper's state only sees the last history_len points, so its
     # distance head must judge from the images alone how far along the instruction it is.
     episode_progress: bool = False
+    # Diagnosis only, not DifNav: the goal vector in the agent frame is added to the current
+    # trajectory token (a point-goal policy). It separates control from language grounding: a
+    # point-goal policy that fails points at the motion, the labels or the training, not language.
+    privileged_goal: bool = False
 
     # Action: next waypoint(s) (dx, dy) in the agent frame, metres.
     action_head: str = "diffusion"

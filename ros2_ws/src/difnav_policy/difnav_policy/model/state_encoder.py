@@ -11,7 +11,8 @@ instruction reaches the state even without any history.
 Cross-modal layers: T cross-attends to W_hat, then self-attention over [O'_t; T].
 S_t = the output of the current point's trajectory token (after a final LayerNorm).
 With config.episode_progress (not in the paper) the current token also gets
-LN(W_p [decisions / 75, path / 30 m]) of the whole episode so far.
+LN(W_p [decisions / 75, path / 30 m]) of the whole episode so far. With config.privileged_goal
+(a diagnosis control, not DifNav) it gets LN(W_g [goal forward, left, distance] / 10 m).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from __future__ import annotations
 import torch
 import torch.nn as nn
 
-from ..history import HISTORY_GEOMETRY_DIM, PROGRESS_DIM, STEP_SCALE
+from ..history import GOAL_DIM, HISTORY_GEOMETRY_DIM, PROGRESS_DIM, STEP_SCALE
 from .config import DifNavConfig
 from .encoders import MINILM_DIM, DepthCNN
 
@@ -99,6 +100,7 @@ class StateEncoder(nn.Module):
         self.step_embedding = nn.Embedding(config.max_step_embedding, d)
         self.modality_embedding = nn.Embedding(2, d)
         self.progress_proj = LinearLN(PROGRESS_DIM, d) if config.episode_progress else None
+        self.goal_proj = LinearLN(GOAL_DIM, d) if config.privileged_goal else None
         self.cross_layers = nn.ModuleList(CrossModalLayer(config) for _ in range(config.cross_modal_layers))
         self.out_norm = nn.LayerNorm(d)
 
@@ -164,6 +166,12 @@ class StateEncoder(nn.Module):
                 raise ValueError(f"episode_progress needs progress [{b}, {PROGRESS_DIM}], got "
                                  f"{None if progress is None else tuple(progress.shape)}")
             traj = torch.cat([traj[:, :1] + self.progress_proj(progress.float())[:, None], traj[:, 1:]], dim=1)
+        if self.goal_proj is not None:
+            goal = batch.get("goal")
+            if goal is None or goal.shape != (b, GOAL_DIM):
+                raise ValueError(f"privileged_goal needs goal [{b}, {GOAL_DIM}] (the goal vector in the "
+                                 f"agent frame), got {None if goal is None else tuple(goal.shape)}")
+            traj = torch.cat([traj[:, :1] + self.goal_proj(goal.float())[:, None], traj[:, 1:]], dim=1)
         pano = pano_now + self.modality_embedding.weight[0]
         traj_pad = ~valid
 

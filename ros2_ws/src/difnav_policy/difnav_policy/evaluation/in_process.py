@@ -1,0 +1,227 @@
+"""Episodes without a ROS graph: the simulator core (VLNCEEnv), the navigator core
+(NavigatorAgent), the geodesic expert and the DAgger mixing rule in one process.
+
+The ROS graph (evaluate, dagger collect) is the contract a robot sees; this loop runs the same
+cores with the same semantics (one decision per panorama, the executed waypoint as the goal, a
+stop ends the episode) without DDS and process start-up, so experiments that need hundreds of
+episodes (diagnosis rows, recovery data, many DAgger rollouts) fit in CPU minutes. Episodes it
+records are ordinary episode bags for `train`.
+
+Extra knobs for experiments, none of which the ROS graph has:
+- dart_noise_deg: DART-style recovery data. When the expert's waypoint is executed, it is
+  turned by a Gaussian angle first; the recorded label stays the expert's clean answer.
+- oracle_stop: the learned motion with the expert's stop (diagnosis).
+- never_stop: the policy's stops are ignored until max_steps (diagnosis: OSR at 75 decisions).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..dagger.mixing import Action, DaggerMixer
+from ..data.records import DecisionRecord, EpisodeRecord
+
+
+@dataclass
+class RolloutOptions:
+    alpha: float = 0.0  # probability that the expert's action is executed (1: demonstrations)
+    oracle_radius: float = 0.5  # waypoint radius asked of the expert [m]
+    dart_noise_deg: float = 0.0  # std of the angle added to executed expert waypoints
+    oracle_stop: bool = False  # stop exactly when the expert says stop
+    never_stop: bool = False  # ignore the policy's stop decisions
+    record: bool = False  # keep images and labels for an episode bag
+    seed: int = 0
+
+
+@dataclass
+class EpisodeOutcome:
+    result: dict
+    record: EpisodeRecord | None
+    samples: list = field(default_factory=list)
+    decisions: int = 0
+    wall_time_s: float = 0.0
+
+
+def _rotate_about(origin, point, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    dx, dy = point[0] - origin[0], point[1] - origin[1]
+    return np.array([origin[0] + c * dx - s * dy, origin[1] + s * dx + c * dy, point[2]])
+
+
+class InProcessRollout:
+    """Runs episodes of one VLNCEEnv with an agent (None: the expert alone)."""
+
+    def __init__(self, env, agent=None, options: RolloutOptions | None = None):
+        self.env = env
+        self.agent = agent
+        self.options = options or RolloutOptions()
+        if self.agent is None and self.options.alpha < 1.0:
+            raise ValueError("without an agent only the expert can act: alpha must be 1")
+        self.mixer = DaggerMixer(self.options.alpha, seed=self.options.seed)
+        self.rng = np.random.default_rng(self.options.seed + 1)
+
+    def run(self, episode_id: str) -> EpisodeOutcome:
+        env, opts = self.env, self.options
+        began = time.perf_counter()
+        observation = env.reset(episode_id)
+        episode = env.episode
+        if self.agent is not None:
+            self.agent.reset(episode.instruction, goal=np.asarray(episode.goal_position, dtype=np.float64))
+        record = EpisodeRecord(
+            episode_id=str(episode.episode_id), scene_id=episode.scene_id,
+            trajectory_id=str(episode.trajectory_id), scene_category=episode.scene_category,
+            split=env.split, instruction=episode.instruction,
+            start_pose=tuple(float(v) for v in observation.pose), goal=np.asarray(episode.goal_position),
+            success_radius=float(episode.success_radius), geodesic_distance=float(episode.geodesic_distance),
+            reference_path=np.asarray(episode.reference_path), max_steps=int(env.max_steps),
+        ) if opts.record else None
+        samples, step = [], 0
+        while not env.done:
+            frame, pose = observation.frame, observation.pose
+            try:
+                answer = env.oracle(pose, opts.oracle_radius)
+                expert = Action(tuple(float(v) for v in answer.waypoint), bool(answer.stop))
+            except ValueError:
+                answer, expert = None, None
+            policy, heading, decision = expert, math.nan, None
+            if self.agent is not None:
+                decision = self.agent.decide(frame.rgb, frame.depth, frame.headings, pose)
+                stop = decision.stop
+                if opts.never_stop:
+                    stop = False
+                if opts.oracle_stop and expert is not None:
+                    stop = expert.stop
+                policy = Action(tuple(float(v) for v in decision.waypoint_world), bool(stop))
+                samples.append(decision.samples_world)
+                heading = decision.heading_world
+            if policy is None:
+                raise RuntimeError(f"episode {episode.episode_id}: the expert has no answer at {pose}")
+            mixed = self.mixer.mix(policy, expert)
+            executed = mixed.executed
+            goal = np.asarray(executed.waypoint, dtype=np.float64)
+            if mixed.expert_executed:
+                heading = math.nan
+                if opts.dart_noise_deg > 0 and not executed.stop:
+                    goal = _rotate_about(pose, goal, math.radians(self.rng.normal(0.0, opts.dart_noise_deg)))
+            if record is not None:
+                record.decisions.append(DecisionRecord(
+                    step=step, rgb=frame.rgb, depth=frame.depth, headings=frame.headings,
+                    pose=tuple(float(v) for v in pose), label_valid=mixed.label_valid,
+                    expert_waypoint=np.asarray(expert.waypoint if expert else pose[:3], dtype=np.float64),
+                    expert_stop=bool(expert.stop) if expert else False,
+                    expert_geodesic_distance=float(answer.geodesic_distance) if answer else math.nan,
+                    expert_executed=mixed.expert_executed, executed_waypoint=goal,
+                    executed_stop=executed.stop, policy_waypoint=np.asarray(policy.waypoint),
+                    policy_stop=policy.stop,
+                    policy_predicted_distance=decision.predicted_distance if decision else math.nan,
+                    hfov=float(frame.hfov), max_depth=float(frame.max_depth)))
+            step += 1
+            if executed.stop:
+                env.stop()
+                break
+            observation = env.step(goal, None if math.isnan(heading) else heading).observation
+        result = env.last_result.to_dict()
+        result["trajectory"] = np.asarray(env.trajectory).tolist()
+        if record is not None:
+            record.result = dict(result)
+            record.complete = True
+        return EpisodeOutcome(result, record, samples, step, time.perf_counter() - began)
+
+
+def write_bag(outcome: EpisodeOutcome, out_dir: Path, storage: str = "mcap") -> Path:
+    """The outcome's record as an episode bag under out_dir (episode_<id>)."""
+    from ..data.bags import write_episode_record
+
+    if outcome.record is None:
+        raise ValueError("the rollout was run without record=True")
+    path = Path(out_dir) / f"episode_{outcome.record.episode_id}"
+    return write_episode_record(path, outcome.record, storage=storage)
+
+
+def _row(outcome: EpisodeOutcome, episode) -> dict:
+    row = {"episode_id": str(episode.episode_id), "trajectory_id": str(episode.trajectory_id),
+           "scene_id": episode.scene_id, "scene_category": episode.scene_category or "user",
+           "instruction": episode.instruction, "wall_time_s": round(outcome.wall_time_s, 3)}
+    row.update({k: v for k, v in outcome.result.items() if k != "trajectory"})
+    return row
+
+
+def main(argv=None) -> int:
+    """`python -m difnav_policy.evaluation.in_process eval|collect`: see the module docstring."""
+    import argparse
+    import json
+    import os
+
+    from tqdm import tqdm
+
+    from difnav_sim.tasks.env import VLNCEEnv
+
+    from ..agent import NavigatorAgent
+    from ..checkpoint import load_checkpoint
+    from ..resources import default_checkpoint_path
+    from . import report
+    from .evaluate import select_episodes
+
+    parser = argparse.ArgumentParser(prog="python -m difnav_policy.evaluation.in_process")
+    parser.add_argument("command", choices=("eval", "collect"))
+    parser.add_argument("--checkpoint", type=Path, default=None,
+                        help="policy checkpoint (eval: default the bundled one; collect: none = expert only)")
+    parser.add_argument("--dataset", type=Path,
+                        default=Path(os.environ.get("DIFNAV_DATA_DIR", "data")) / "default")
+    parser.add_argument("--split", default="val_seen")
+    parser.add_argument("--per-category", type=int, default=None)
+    parser.add_argument("--episodes", type=int, default=None)
+    parser.add_argument("--skip", type=int, default=0, help="leave out the first N (route-balanced) episodes")
+    parser.add_argument("--alpha", type=float, default=None, help="expert probability (eval 0, collect 1)")
+    parser.add_argument("--dart-noise-deg", type=float, default=0.0)
+    parser.add_argument("--oracle-stop", action="store_true")
+    parser.add_argument("--never-stop", action="store_true")
+    parser.add_argument("--num-samples", type=int, default=8)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--width", type=int, default=None, help="view size (default: the checkpoint's)")
+    parser.add_argument("--out", type=Path, default=Path("out/in_process"))
+    args = parser.parse_args(argv)
+
+    checkpoint = args.checkpoint
+    if checkpoint is None and args.command == "eval":
+        checkpoint = default_checkpoint_path()
+    agent, size = None, args.width or 64
+    if checkpoint is not None:
+        policy, _ = load_checkpoint(checkpoint)
+        agent = NavigatorAgent(policy, num_samples=args.num_samples, seed=args.seed)
+        size = args.width or policy.config.rgb_hw[0]
+    alpha = args.alpha if args.alpha is not None else (0.0 if args.command == "eval" else 1.0)
+    options = RolloutOptions(alpha=alpha, dart_noise_deg=args.dart_noise_deg, oracle_stop=args.oracle_stop,
+                             never_stop=args.never_stop, record=args.command == "collect", seed=args.seed,
+                             oracle_radius=agent.config.waypoint_spacing if agent else 0.5)
+    _, episodes = select_episodes(args.dataset, args.split, args.per_category, None)
+    episodes = episodes[args.skip:]
+    if args.episodes:
+        episodes = episodes[:args.episodes]
+    env = VLNCEEnv(args.dataset, split=args.split, width=size, height=size, seed=args.seed)
+    rollout = InProcessRollout(env, agent, options)
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for episode in tqdm(episodes, desc=f"{args.command} {args.split}", unit="episode"):
+        outcome = rollout.run(episode.episode_id)
+        rows.append(_row(outcome, episode))
+        if args.command == "collect":
+            write_bag(outcome, args.out)
+    summary = report.summarise(rows)
+    if args.command == "eval":
+        report.write_results(args.out, rows, summary, {"checkpoint": str(checkpoint), "split": args.split,
+                                                       "options": options.__dict__})
+    else:
+        (args.out / "collect_summary.json").write_text(json.dumps({"summary": summary,
+                                                                   "options": options.__dict__}, indent=1))
+    print(report.markdown_table(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
