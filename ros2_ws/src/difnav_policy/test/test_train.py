@@ -161,3 +161,19 @@ def test_wrong_arguments(tmp_path):
         train(small_config(), [tmp_path], tmp_path / "x.pt", steps=1, cache_dir=tmp_path)
     with pytest.raises(ValueError, match="neither a preset"):
         train("tiny", [tmp_path], tmp_path / "x.pt", steps=1)
+
+
+def test_packed_samples_give_the_collated_batches(bag_dir, cache_dir):
+    """The packed fast path and the per-sample reference path build the same batch."""
+    from difnav_policy.data.features import PackedSamples
+    from difnav_policy.training.train import load_training_data
+
+    data = load_training_data(DifNavPolicy(small_config()), [bag_dir], cache_dir)
+    packed = PackedSamples(data.dataset)
+    assert len(packed) == len(data.dataset)
+    picks = [len(data.dataset) - 1, 0, 2, 5]
+    reference = data.dataset.collate([data.dataset[i] for i in picks])
+    fast = packed.batch(picks)
+    assert set(fast) == set(reference)
+    for key in reference:
+        assert torch.equal(fast[key], reference[key]), key

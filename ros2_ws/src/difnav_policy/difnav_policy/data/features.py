@@ -190,15 +190,24 @@ class PolicySampleDataset(torch.utils.data.Dataset):
         return self._paths[episode]
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        return self._build(i, panoramas=True)
+
+    def sample_without_panoramas(self, i: int) -> dict[str, torch.Tensor]:
+        """dataset[i] without the pano_* and instruction tensors (PackedSamples keeps those in tables)."""
+        out = self._build(i, panoramas=False)
+        return {k: v for k, v in out.items()
+                if not k.startswith("pano_") and k not in ("instr_tokens", "instr_mask")}
+
+    def _build(self, i: int, panoramas: bool) -> dict[str, torch.Tensor]:
         s = self.samples[i]
         record, feats = self.records[s.episode], self.features[s.episode]
         decisions = record.decisions
         path = self._path_distances(s.episode)
-        history = [HistoryEntry(feats=feats.decision(j), pose=decisions[j].pose,
+        history = [HistoryEntry(feats=feats.decision(j) if panoramas else {}, pose=decisions[j].pose,
                                 path_distance=float(path[j]), step=decisions[j].step)
                    for j in s.history]
         d = decisions[s.decision]
-        current = {k: v[None] for k, v in feats.decision(s.decision).items()}
+        current = {k: v[None] for k, v in feats.decision(s.decision).items()} if panoramas else {}
         return build_policy_batch(
             current, history, d.headings,
             {"tokens": feats.instr_tokens, "mask": feats.instr_mask},
@@ -207,3 +216,66 @@ class PolicySampleDataset(torch.utils.data.Dataset):
         )
 
     collate = staticmethod(collate_policy_batches)
+
+
+class PackedSamples:
+    """Every sample of a PolicySampleDataset as index tensors into shared feature tables, so a
+    training batch is a few tensor gathers instead of one Python-built dict per sample (the
+    per-sample path costs more than the model's forward and backward at the CPU sizes).
+
+    batch(indices) returns exactly what collate(dataset[i] for i in indices) returns, except that
+    instructions are padded to the longest in the batch by one shared table.
+    """
+
+    PANORAMA_PREFIX = "pano_"
+
+    def __init__(self, dataset: PolicySampleDataset):
+        offsets, tables = [], {}
+        total = 0
+        for feats in dataset.features:
+            offsets.append(total)
+            total += next(iter(feats.panorama.values())).shape[0]
+        for key in dataset.features[0].panorama:
+            parts = [f.panorama[key] for f in dataset.features]
+            zero = torch.zeros_like(parts[0][:1])  # row `total`: the padding of missing history
+            tables[key] = torch.cat(parts + [zero])
+        self.tables = tables
+        h = dataset.history_len
+        index = torch.full((len(dataset), 1 + h), total, dtype=torch.long)
+        episode = torch.empty(len(dataset), dtype=torch.long)
+        for i, s in enumerate(dataset.samples):
+            base = offsets[s.episode]
+            index[i, 0] = base + s.decision
+            for k, j in enumerate(s.history[:h]):
+                index[i, 1 + k] = base + j
+            episode[i] = s.episode
+        self.index, self.episode = index, episode
+        longest = max(int(f.instr_tokens.shape[0]) for f in dataset.features)
+        width = dataset.features[0].instr_tokens.shape[1]
+        self.instr_tokens = torch.zeros(len(dataset.features), longest, width)
+        self.instr_mask = torch.zeros(len(dataset.features), longest, dtype=torch.bool)
+        for e, f in enumerate(dataset.features):
+            n = int(f.instr_tokens.shape[0])
+            self.instr_tokens[e, :n] = f.instr_tokens.float()
+            self.instr_mask[e, :n] = f.instr_mask.bool()
+        # The small per-sample tensors (geometry, masks, targets) once, through the reference path.
+        rest: dict[str, list[torch.Tensor]] = {}
+        for i in range(len(dataset)):
+            one = dataset.sample_without_panoramas(i)
+            for key, value in one.items():
+                rest.setdefault(key, []).append(value)
+        self.rest = {key: torch.cat(values) for key, values in rest.items()}
+
+    def __len__(self) -> int:
+        return int(self.index.shape[0])
+
+    def batch(self, indices) -> dict[str, torch.Tensor]:
+        indices = torch.as_tensor(indices, dtype=torch.long)
+        out = {f"{self.PANORAMA_PREFIX}{key}": table[self.index[indices]] for key, table in self.tables.items()}
+        episodes = self.episode[indices]
+        mask = self.instr_mask[episodes]
+        length = int(mask.any(dim=0).nonzero().max()) + 1
+        out["instr_tokens"] = self.instr_tokens[episodes, :length]
+        out["instr_mask"] = mask[:, :length]
+        out.update({key: value[indices] for key, value in self.rest.items()})
+        return out

@@ -25,7 +25,7 @@ from torch import nn
 
 from ..checkpoint import load_checkpoint, save_checkpoint
 from ..data.bags import list_episode_bags, read_episode_bag
-from ..data.features import EpisodeFeatures, FeatureCache, PolicySampleDataset
+from ..data.features import EpisodeFeatures, FeatureCache, PackedSamples, PolicySampleDataset
 from ..data.records import EpisodeRecord
 from ..data.samples import TrainingSample, build_samples
 from ..model.config import DifNavConfig
@@ -206,6 +206,20 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
                                          collate_fn=dataset.collate, num_workers=num_workers,
                                          drop_last=len(dataset) >= batch_size * world,
                                          pin_memory=dev.type == "cuda")
+    # One process on one device: batches are gathered from packed feature tables (same batches
+    # as the loader's collate, many times faster); DDP and loader workers keep the DataLoader.
+    packed = PackedSamples(dataset) if world == 1 and num_workers == 0 else None
+    order = torch.Generator().manual_seed(seed)
+
+    def epoch_batches():
+        if packed is None:
+            yield from loader
+            return
+        perm = torch.randperm(len(packed), generator=order)
+        usable = len(perm) - len(perm) % batch_size if len(perm) >= batch_size else len(perm)
+        for start in range(0, usable, batch_size):
+            yield packed.batch(perm[start:start + batch_size])
+
     steps_per_epoch = max(1, len(loader))
     total_steps = steps if steps is not None else epochs * steps_per_epoch
     if warmup_steps is None:
@@ -263,7 +277,7 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
     while step < total_steps:
         if world > 1:
             sampler.set_epoch(epoch)
-        for batch in loader:
+        for batch in epoch_batches():
             if step >= total_steps:
                 break
             losses = model(_to_device(batch, dev))
