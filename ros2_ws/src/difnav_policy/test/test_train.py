@@ -177,3 +177,18 @@ def test_packed_samples_give_the_collated_batches(bag_dir, cache_dir):
     assert set(fast) == set(reference)
     for key in reference:
         assert torch.equal(fast[key], reference[key]), key
+
+
+def test_held_out_validation_is_logged_and_plotted(bag_dir, cache_dir, tmp_path):
+    from difnav_policy.training.train import train
+
+    out = tmp_path / "val.pt"
+    train(small_config(), [bag_dir], out, steps=6, batch_size=4, cache_dir=cache_dir, progress=False,
+          val_bags=[bag_dir], val_every=3)
+    log = json.loads(out.with_name("val.log.json").read_text())
+    held = [h for h in log["losses"] if "val_loss" in h]
+    assert [h["step"] for h in held] == [3, 6]
+    for h in held:
+        assert math.isfinite(h["val_loss"]) and 0.0 <= h["val_angle_deg"] <= 180.0
+        assert 0.0 <= h["val_stop_accuracy"] <= 1.0 and h["val_distance_mae_m"] >= 0.0
+    assert out.with_name("val.curves.png").stat().st_size > 1000

@@ -135,7 +135,8 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
           device: str | None = None, seed: int = 0, cache_dir: str | os.PathLike | None = None,
           checkpoint_every: int = 1000, log_every: int = 10, spacing: float | None = None,
           num_workers: int = 0, progress: bool = True, log_path: str | os.PathLike | None = None,
-          num_threads: int | None = None, distance_loss_weight: float | None = None) -> Path:
+          num_threads: int | None = None, distance_loss_weight: float | None = None,
+          val_bags: Sequence[str | os.PathLike] | None = None, val_every: int = 250) -> Path:
     """Train and write the EMA checkpoint to `out`; returns `out`.
 
     config: preset/JSON/config for a fresh policy (ignored with init or resume: the checkpoint's
@@ -143,6 +144,8 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
     continue from `out` (weights, optimizer, scheduler, EMA, step) to the requested total
     epochs/steps. Exactly one of epochs or steps. num_threads: torch CPU threads (1 is much
     faster than several on a machine whose cores are busy with other work).
+    val_bags: held-out bags measured every val_every steps with the EMA weights (loss, waypoint
+    angle, distance error; see training.validation); the curves go to `<out stem>.curves.png`.
     """
     from diffusers.optimization import get_cosine_schedule_with_warmup
     from diffusers.training_utils import EMAModel
@@ -220,6 +223,14 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
         for start in range(0, usable, batch_size):
             yield packed.batch(perm[start:start + batch_size])
 
+    validation = None
+    if val_bags and rank == 0:
+        from .validation import HeldOutValidation
+
+        held_out = load_training_data(policy, val_bags, cache_dir, spacing)
+        validation = HeldOutValidation(PackedSamples(held_out.dataset), seed=seed)
+        log.info("held-out validation on %d samples from %d bags", len(held_out.samples), len(held_out.bags))
+
     steps_per_epoch = max(1, len(loader))
     total_steps = steps if steps is not None else epochs * steps_per_epoch
     if warmup_steps is None:
@@ -248,6 +259,22 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
         model = nn.parallel.DistributedDataParallel(
             model, device_ids=[dev.index] if dev.type == "cuda" else None,
             find_unused_parameters=False)
+
+    val_seconds = [0.0]
+
+    def validate() -> None:
+        if validation is None:
+            return
+        began = time.perf_counter()
+        ema.store(trainable)
+        ema.copy_to(trainable)
+        try:
+            entry = {"step": step, **validation.measure(policy)}
+        finally:
+            ema.restore(trainable)
+        history.append(entry)
+        val_seconds[0] += time.perf_counter() - began
+        bar.write(f"step {step}: " + ", ".join(f"{k} {v:.4g}" for k, v in entry.items() if k != "step"))
 
     def checkpoint() -> None:
         if rank != 0:
@@ -294,12 +321,15 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
                 history.append(entry)
                 bar.set_postfix(loss=f"{entry['loss']:.4f}")
             bar.update(1)
+            if val_every and step % val_every == 0 and step < total_steps:
+                validate()
             if checkpoint_every and step % checkpoint_every == 0 and step < total_steps:
                 checkpoint()
         epoch += 1
-    bar.close()
-    elapsed = time.perf_counter() - t0
+    elapsed = time.perf_counter() - t0 - val_seconds[0]
     throughput = seen / elapsed if elapsed > 0 and seen else 0.0
+    validate()
+    bar.close()
     checkpoint()
     if rank == 0:
         summary = {
@@ -311,6 +341,10 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
         tmp = log_path.with_name(log_path.name + ".tmp")
         tmp.write_text(json.dumps(summary, indent=1))
         os.replace(tmp, log_path)
+        from .validation import plot_learning_curves
+
+        plot_learning_curves(history, out.with_name(out.stem + ".curves.png"),
+                             f"{out.name}: {len(dataset)} samples, batch {batch_size}")
         print(f"trained {step - start_step} steps ({step} total) on {len(dataset)} samples: "
               f"{throughput:.1f} samples/s on {dev}; checkpoint {out}, log {log_path}", flush=True)
     if world > 1:
@@ -344,6 +378,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--distance-loss-weight", type=float, default=None,
                    help="lambda of L = L_diffusion + lambda L_dist (default: the config's, the "
                         "paper's 1e-4); also when fine-tuning with --init")
+    p.add_argument("--val-bags", nargs="+", default=None,
+                   help="held-out bag directories (e.g. val_seen expert demonstrations) measured "
+                        "during training; learning curves in <out stem>.curves.png")
+    p.add_argument("--val-every", type=int, default=250, help="steps between held-out measurements")
     p.add_argument("--no-progress", action="store_true")
     return p.parse_args(argv)
 
@@ -358,7 +396,8 @@ def main(argv: Sequence[str] | None = None) -> int:
           weight_decay=args.weight_decay, warmup_steps=args.warmup_steps, device=args.device,
           seed=args.seed, cache_dir=args.cache_dir, checkpoint_every=args.checkpoint_every,
           spacing=args.spacing, num_workers=args.num_workers, progress=not args.no_progress,
-          num_threads=args.num_threads, distance_loss_weight=args.distance_loss_weight)
+          num_threads=args.num_threads, distance_loss_weight=args.distance_loss_weight,
+          val_bags=args.val_bags, val_every=args.val_every)
     return 0
 
 
