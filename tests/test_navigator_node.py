@@ -42,9 +42,9 @@ def test_navigator_publishes_goal_stop_and_every_sample(processes, ros_node, tin
     ros_node.create_subscription(PoseStamped, "waypoint_goal", goals.append, reliable)
     ros_node.create_subscription(StopDecision, "stop", stops.append, reliable)
     ros_node.create_subscription(PoseArray, "candidate_waypoints", samples.append, reliable)
-    from difnav_policy.nodes.qos import PANORAMA_QOS
+    from difnav_policy.nodes.qos import ODOM_QOS, PANORAMA_QOS
     pano_pub = ros_node.create_publisher(Panorama, "panorama", PANORAMA_QOS)
-    odom_pub = ros_node.create_publisher(Odometry, "odom", reliable)
+    odom_pub = ros_node.create_publisher(Odometry, "odom", ODOM_QOS)
     instruction_pub = ros_node.create_publisher(String, "instruction", reliable)
     processes.ros2_run("navigator", "difnav_policy", "navigator", "--ros-args",
                        "-p", f"checkpoint:={tiny_checkpoint}", "-p", "num_samples:=6",

@@ -13,6 +13,7 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>difnav_msgs</exec_depend>
+  <exec_depend>difnav_sim</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -1,7 +1,8 @@
 """`ros2 run difnav_policy dagger`: the paper's training protocol, end to end.
 
     collect   episodes with the simulator, (navigator,) and dagger_expert as separate processes,
-              one bag per episode; alpha 1 without a checkpoint records expert demonstrations
+              one bag per episode; alpha 1 without a checkpoint records expert demonstrations,
+              alpha < 1 without one rolls out the bundled checkpoint (as the navigator would)
     run       DAgger rounds from an initial (BC) checkpoint: each round collects E episodes with
               the current policy and expert probability alpha, aggregates every bag so far,
               fine-tunes from the previous checkpoint and evaluates on a held-out split
@@ -27,6 +28,7 @@ from difnav_policy.evaluation import report
 from difnav_policy.evaluation.evaluate import (checkpoint_observation, evaluate, run_episodes,
                                                select_episodes, simulator_params)
 from difnav_policy.evaluation.stack import Stack, wait_for
+from difnav_policy.resources import default_checkpoint_path
 from difnav_policy.training.train import load_config
 
 
@@ -66,6 +68,21 @@ def collect(dataset: Path, split: str, episode_ids, bag_dir: Path, alpha: float,
         wait_for(lambda: not recording(bag_dir), 15.0)
         wall = time.monotonic() - began
     return runs, failures, wall
+
+
+def collect_checkpoint(alpha: float, checkpoint: Path | None) -> Path | None:
+    """The policy `dagger collect` rolls out: --checkpoint; none for expert demonstrations
+    (alpha 1); else the bundled checkpoint, the navigator node's default, said on stderr.
+    Raises ValueError when that is needed and this checkout has none."""
+    if checkpoint is not None or alpha == 1.0:
+        return checkpoint
+    bundled = default_checkpoint_path()
+    if not bundled.exists():
+        raise ValueError(f"alpha {alpha:g} needs a policy: no --checkpoint given and no bundled "
+                         f"checkpoint at {bundled}")
+    print(f"dagger collect: no --checkpoint given: alpha {alpha:g} rolls out the bundled "
+          f"checkpoint {bundled}", file=sys.stderr)
+    return bundled
 
 
 def recording(bag_dir: Path) -> bool:
@@ -199,7 +216,9 @@ def parse_args(argv):
     common(c)
     c.add_argument("--episodes", type=int, default=None, help="first N episodes of the split")
     c.add_argument("--alpha", type=float, default=1.0)
-    c.add_argument("--checkpoint", type=Path, default=None)
+    c.add_argument("--checkpoint", type=Path, default=None,
+                   help="policy to roll out (default: none with alpha 1, expert demonstrations; "
+                        "the bundled checkpoint with alpha < 1)")
     c.add_argument("--storage", default="mcap", choices=("mcap", "sqlite3"))
     c.add_argument("--config", default="cpu",
                    help="policy config (preset or JSON) whose observation (views, resolution, "
@@ -235,6 +254,12 @@ def parse_args(argv):
 
 def main(argv=None):
     args = parse_args(sys.argv[1:] if argv is None else argv)
+    if args.command == "collect":
+        try:
+            args.checkpoint = collect_checkpoint(args.alpha, args.checkpoint)
+        except ValueError as error:
+            print(f"dagger collect: {error}", file=sys.stderr)
+            return 2
     if args.dataset is None:
         from difnav_sim.tasks.dataset import ensure_default_dataset
         args.dataset = Path(ensure_default_dataset())

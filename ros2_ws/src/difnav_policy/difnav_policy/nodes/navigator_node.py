@@ -23,7 +23,8 @@ from difnav_policy.nodes.conversions import (InvalidPanoramaError, panorama_to_a
 from difnav_policy.nodes.outputs import DecisionPublishers, run_node
 from difnav_policy.nodes.pairing import PanoramaGate
 from difnav_policy.resources import default_checkpoint_path
-from difnav_policy.nodes.qos import COMMAND_QOS, ODOM_QOS, PANORAMA_QOS, PANORAMA_SENSOR_QOS
+from difnav_policy.nodes.qos import (COMMAND_QOS, ODOM_QOS, ODOM_SENSOR_QOS, PANORAMA_QOS,
+                                     PANORAMA_SENSOR_QOS)
 
 
 class NavigatorNode(Node):
@@ -42,7 +43,8 @@ class NavigatorNode(Node):
         self.declare_parameter("max_instruction_chars", 2000, ParameterDescriptor(
             description="longer instructions are truncated (the tokenizer keeps 80 tokens anyway)"))
         self.declare_parameter("sensor_qos", False, ParameterDescriptor(
-            description="subscribe panoramas with sensor-data (best effort) QoS, for robots"))
+            description="subscribe panoramas and odometry with sensor-data (best effort, "
+                        "volatile) QoS, for robots; the simulator matches either"))
         self.declare_parameter("idle_after_stop", True, ParameterDescriptor(
             description="go idle after deciding to stop until the next instruction; false: keep "
                         "deciding on later panoramas until /episode_result (DAgger, where the "
@@ -62,9 +64,11 @@ class NavigatorNode(Node):
                                f"on {device}")
 
         self.outputs = DecisionPublishers(self)
-        qos = PANORAMA_SENSOR_QOS if self.get_parameter("sensor_qos").value else PANORAMA_QOS
-        self.create_subscription(Panorama, "panorama", self.on_panorama, qos)
-        self.create_subscription(Odometry, "odom", self.on_odometry, ODOM_QOS)
+        sensor = self.get_parameter("sensor_qos").value
+        self.create_subscription(Panorama, "panorama", self.on_panorama,
+                                 PANORAMA_SENSOR_QOS if sensor else PANORAMA_QOS)
+        self.create_subscription(Odometry, "odom", self.on_odometry,
+                                 ODOM_SENSOR_QOS if sensor else ODOM_QOS)
         self.create_subscription(String, "instruction", self.on_instruction, COMMAND_QOS)
         # A simulator that ends the episode itself (max steps) says so here; the navigator then
         # waits for the next instruction instead of acting on the next episode's panorama.

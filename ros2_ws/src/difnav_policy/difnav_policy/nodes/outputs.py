@@ -9,9 +9,10 @@ import sys
 
 import rclpy
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped
-from rclpy.executors import ExternalShutdownException
+from rclpy.signals import SignalHandlerOptions
 
 from difnav_msgs.msg import StopDecision
+from difnav_sim.nodes.signals import StopSignals
 from difnav_policy.nodes.conversions import set_yaw
 from difnav_policy.nodes.qos import COMMAND_QOS
 
@@ -58,18 +59,22 @@ class DecisionPublishers:
 
 def run_node(factory, prog: str, startup_errors=(ValueError,), on_exit=None) -> int:
     """rclpy.init, build the node (a startup error is one clear line and exit code 2), spin until
-    SIGINT/SIGTERM, clean up."""
-    rclpy.init(args=sys.argv)
+    SIGINT/SIGTERM, clean up (on_exit(node) may still publish); a stop by a signal exits 0."""
+    rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    signals = StopSignals()
     try:
         node = factory()
     except startup_errors as error:
+        signals.restore()
         print(f"{prog}: cannot start: {error}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    except KeyboardInterrupt:
+        signals.restore()
+        rclpy.try_shutdown()
+        return 0
     try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        signals.spin(node)
     finally:
         if on_exit is not None:
             on_exit(node)

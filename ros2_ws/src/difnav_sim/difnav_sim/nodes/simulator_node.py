@@ -1,7 +1,8 @@
 """`ros2 run difnav_sim simulator`: the VLN-CE simulator as a ROS 2 node.
 
 Lock-step: exactly one /odom + /panorama after an episode starts and after each executed
-/waypoint_goal, so that training and evaluation are reproducible whatever the machine's speed.
+/waypoint_goal, so that training and evaluation are reproducible whatever the machine's speed;
+both are transient local, so a node that starts mid-episode still gets the current pair.
 The agent walks to a goal's position and faces the way it walked; a goal at its own position
 turns it in place to the goal's orientation (discrete TURN actions).
 /stop (stop=true) ends the episode; every episode end publishes an EpisodeResult. Serves
@@ -15,24 +16,31 @@ import rclpy
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
+from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
 from difnav_msgs.msg import EpisodeInfo, EpisodeResult, Panorama, StopDecision
 from difnav_msgs.srv import OracleWaypoint, StartEpisode
 from difnav_sim.nodes import messages
+from difnav_sim.nodes.signals import StopSignals
 from difnav_sim.tasks.env import EpisodeNotFoundError, InvalidGoalError, VLNCEEnv
 
 MAX_DECISIONS = 75
-RELIABLE = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
-# Transient local: a reader matching a moment after the (single, lock-step) panorama still gets it.
-PANORAMA_QOS = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
+# The profiles of difnav_policy.nodes.qos (this package does not depend on difnav_policy;
+# tests/test_qos.py keeps the two the same). Transient local: a reader matching a moment
+# after the (single, lock-step) panorama and odometry of a decision still gets them.
+PANORAMA_QOS = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
+                          reliability=QoSReliabilityPolicy.RELIABLE,
                           durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
-LATCHED = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
-                     durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
+ODOM_QOS = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
+                      reliability=QoSReliabilityPolicy.RELIABLE,
+                      durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
+COMMAND_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
+EPISODE_QOS = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
+                         durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def describe(text):
@@ -102,11 +110,11 @@ class SimulatorNode(Node):
                                f"'{p['split']}' from {dataset}")
 
         self.panorama_pub = self.create_publisher(Panorama, "panorama", PANORAMA_QOS)
-        self.odom_pub = self.create_publisher(Odometry, "odom", RELIABLE)
-        self.episode_pub = self.create_publisher(EpisodeInfo, "episode", LATCHED)
-        self.result_pub = self.create_publisher(EpisodeResult, "episode_result", RELIABLE)
-        self.create_subscription(PoseStamped, "waypoint_goal", self.on_goal, RELIABLE)
-        self.create_subscription(StopDecision, "stop", self.on_stop, RELIABLE)
+        self.odom_pub = self.create_publisher(Odometry, "odom", ODOM_QOS)
+        self.episode_pub = self.create_publisher(EpisodeInfo, "episode", EPISODE_QOS)
+        self.result_pub = self.create_publisher(EpisodeResult, "episode_result", COMMAND_QOS)
+        self.create_subscription(PoseStamped, "waypoint_goal", self.on_goal, COMMAND_QOS)
+        self.create_subscription(StopDecision, "stop", self.on_stop, COMMAND_QOS)
         self.create_service(StartEpisode, "start_episode", self.on_start_episode)
         self.create_service(OracleWaypoint, "oracle_waypoint", self.on_oracle)
         self.running = False
@@ -144,7 +152,7 @@ class SimulatorNode(Node):
             f"episode {self.env.episode.episode_id} ended ({end_reason}): "
             f"SR {metrics.success:.0f} SPL {metrics.spl:.2f} NE {metrics.navigation_error:.2f} m "
             f"TL {metrics.trajectory_length:.2f} m collisions {metrics.collisions}")
-        if self.get_parameter("auto_advance").value:
+        if self.get_parameter("auto_advance").value and end_reason != "shutdown":
             self.start("")
 
     # ------------------------------------------------------------------------------ streams
@@ -263,18 +271,23 @@ class SimulatorNode(Node):
 
 
 def main(argv=None):
-    rclpy.init(args=argv)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    signals = StopSignals()
     try:
         node = SimulatorNode()
+    except KeyboardInterrupt:
+        signals.restore()
+        rclpy.try_shutdown()
+        return 0
     except Exception as error:  # startup errors (dataset, mesh) end the process with a clear line
+        signals.restore()
         print(f"simulator: cannot start: {type(error).__name__}: {error}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
     try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        signals.spin(node)
     finally:
+        # After a signal the context is still valid: the running episode's result goes out.
         if node.running and rclpy.ok():
             node.finish("shutdown")
         node.destroy_node()
