@@ -160,18 +160,16 @@ class StateEncoder(nn.Module):
         all_geom = torch.cat([current_geom, geom], dim=1)
         steps = (all_geom[..., 4] * STEP_SCALE).round().long().clamp(0, self.config.max_step_embedding - 1)
         traj = pooled + self.geometry_proj(all_geom) + self.step_embedding(steps) + self.modality_embedding.weight[1]
-        if self.progress_proj is not None:
-            progress = batch.get("progress")
-            if progress is None or progress.shape != (b, PROGRESS_DIM):
-                raise ValueError(f"episode_progress needs progress [{b}, {PROGRESS_DIM}], got "
-                                 f"{None if progress is None else tuple(progress.shape)}")
-            traj = torch.cat([traj[:, :1] + self.progress_proj(progress.float())[:, None], traj[:, 1:]], dim=1)
-        if self.goal_proj is not None:
-            goal = batch.get("goal")
-            if goal is None or goal.shape != (b, GOAL_DIM):
-                raise ValueError(f"privileged_goal needs goal [{b}, {GOAL_DIM}] (the goal vector in the "
-                                 f"agent frame), got {None if goal is None else tuple(goal.shape)}")
-            traj = torch.cat([traj[:, :1] + self.goal_proj(goal.float())[:, None], traj[:, 1:]], dim=1)
+        # Optional inputs of the current point only (the episode's progress, the privileged goal).
+        for flag, key, proj, dim in (("episode_progress", "progress", self.progress_proj, PROGRESS_DIM),
+                                     ("privileged_goal", "goal", self.goal_proj, GOAL_DIM)):
+            if proj is None:
+                continue
+            value = batch.get(key)
+            if value is None or value.shape != (b, dim):
+                raise ValueError(f"{flag} needs {key} [{b}, {dim}], got "
+                                 f"{None if value is None else tuple(value.shape)}")
+            traj = torch.cat([traj[:, :1] + proj(value.float())[:, None], traj[:, 1:]], dim=1)
         pano = pano_now + self.modality_embedding.weight[0]
         traj_pad = ~valid
 

@@ -1,0 +1,74 @@
+"""In-process rollouts: the expert's episodes succeed and become readable episode bags, DART
+noise changes the executed waypoint but not the label, and the privileged goal input."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from difnav_policy.agent import NavigatorAgent
+from difnav_policy.data.bags import read_episode_bag
+from difnav_policy.evaluation.in_process import InProcessRollout, RolloutOptions, write_bag
+from difnav_policy.history import goal_vector
+from difnav_policy.model.config import DifNavConfig
+from difnav_policy.model.policy import DifNavPolicy
+
+
+@pytest.fixture(scope="module")
+def env(tmp_path_factory):
+    from difnav_sim.tasks.dataset import make_dataset
+    from difnav_sim.tasks.env import VLNCEEnv
+
+    out = tmp_path_factory.mktemp("dataset")
+    make_dataset(out, categories=["open_area"], scenes_per_category=1, episodes_per_scene=2,
+                 val_episodes_per_scene=1, unseen_scenes_per_category=1, instructions_per_route=1,
+                 seed=3, min_distance=3.0, max_distance=6.0, progress=False)
+    return VLNCEEnv(out, split="train", width=16, height=16, max_steps=40)
+
+
+def test_expert_episodes_succeed_and_are_bags(env, tmp_path):
+    rollout = InProcessRollout(env, None, RolloutOptions(alpha=1.0, record=True))
+    outcome = rollout.run(env.episode_ids[0])
+    assert outcome.result["success"] and outcome.result["end_reason"] == "stop"
+    record = read_episode_bag(write_bag(outcome, tmp_path))
+    assert record.complete and len(record.decisions) == outcome.decisions
+    assert record.decisions[-1].expert_stop and all(d.expert_executed for d in record.decisions)
+    assert record.decisions[0].rgb.shape == (12, 16, 16, 3)
+
+
+def test_dart_noise_moves_the_executed_waypoint_not_the_label(env):
+    rollout = InProcessRollout(env, None, RolloutOptions(alpha=1.0, record=True, dart_noise_deg=30.0))
+    outcome = rollout.run(env.episode_ids[0])
+    moves = [d for d in outcome.record.decisions if not d.expert_stop]
+    assert any(np.linalg.norm(d.executed_waypoint[:2] - d.expert_waypoint[:2]) > 0.05 for d in moves)
+    for d in moves:  # the same distance from the agent: only turned
+        here = np.asarray(d.pose[:2])
+        assert np.linalg.norm(d.executed_waypoint[:2] - here) == pytest.approx(
+            np.linalg.norm(d.expert_waypoint[:2] - here), abs=1e-6)
+
+
+def test_a_policy_without_an_expert_share_needs_an_agent(env):
+    with pytest.raises(ValueError, match="alpha must be 1"):
+        InProcessRollout(env, None, RolloutOptions(alpha=0.5))
+
+
+def test_goal_vector_is_in_the_agent_frame():
+    forward, left, distance = goal_vector((0.0, 3.0, 0.0), (0.0, 0.0, 0.0, math.pi / 2))
+    assert forward == pytest.approx(0.3) and left == pytest.approx(0.0, abs=1e-9)
+    assert distance == pytest.approx(0.3)
+    assert goal_vector((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))[:2] == pytest.approx([-0.1, 0.0])
+
+
+def test_a_point_goal_policy_runs_in_process_and_needs_its_goal(env):
+    config = DifNavConfig(rgb_hw=(16, 16), depth_hw=(16, 16), rgb_input_size=32, depth_input_size=16,
+                          hidden_size=32, num_heads=2, down_dims=(16, 32), diffusion_step_embed_dim=16,
+                          distance_mlp=(16,), privileged_goal=True)
+    torch.manual_seed(0)
+    agent = NavigatorAgent(DifNavPolicy(config), num_samples=2, seed=0, optimize=False)
+    with pytest.raises(ValueError, match="privileged_goal"):
+        agent.reset("walk to the sofa")
+    rollout = InProcessRollout(env, agent, RolloutOptions(alpha=0.0, never_stop=True))
+    outcome = rollout.run(env.episode_ids[0])
+    assert outcome.decisions == 40 and outcome.result["end_reason"] == "max_steps"
+    assert len(outcome.samples) == 40
