@@ -72,3 +72,23 @@ def test_a_point_goal_policy_runs_in_process_and_needs_its_goal(env):
     outcome = rollout.run(env.episode_ids[0])
     assert outcome.decisions == 40 and outcome.result["end_reason"] == "max_steps"
     assert len(outcome.samples) == 40
+
+
+def test_the_command_line_evaluates_and_collects(env, tmp_path):
+    from difnav_policy.checkpoint import save_checkpoint
+    from difnav_policy.evaluation.in_process import main
+
+    config = DifNavConfig(rgb_hw=(16, 16), depth_hw=(16, 16), rgb_input_size=32, depth_input_size=16,
+                          hidden_size=32, num_heads=2, down_dims=(16, 32), diffusion_step_embed_dim=16,
+                          distance_mlp=(16,))
+    policy = DifNavPolicy(config)
+    policy.fit_action_stats(torch.tensor([[[0.5, 0.3]], [[-0.2, -0.4]]]))
+    checkpoint = save_checkpoint(tmp_path / "tiny.pt", policy, {})
+    dataset = env._root
+    assert main(["eval", "--checkpoint", str(checkpoint), "--dataset", str(dataset), "--split", "train",
+                 "--episodes", "1", "--plots", "1", "--out", str(tmp_path / "eval")]) == 0
+    assert (tmp_path / "eval" / "summary.md").read_text().count("|") > 10
+    assert len(list((tmp_path / "eval").glob("episode_*.png"))) == 1
+    assert main(["collect", "--dataset", str(dataset), "--split", "train", "--episodes", "2",
+                 "--dart-noise-deg", "10", "--out", str(tmp_path / "bags")]) == 0
+    assert len(list((tmp_path / "bags").glob("episode_*"))) == 2

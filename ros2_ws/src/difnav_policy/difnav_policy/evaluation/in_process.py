@@ -165,7 +165,8 @@ def main(argv=None) -> int:
     from ..checkpoint import load_checkpoint
     from ..resources import default_checkpoint_path
     from . import report
-    from .evaluate import select_episodes
+    from .evaluate import plot_runs, select_episodes
+    from .runner import EpisodeRun
 
     parser = argparse.ArgumentParser(prog="python -m difnav_policy.evaluation.in_process")
     parser.add_argument("command", choices=("eval", "collect"))
@@ -184,6 +185,7 @@ def main(argv=None) -> int:
     parser.add_argument("--num-samples", type=int, default=8)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--width", type=int, default=None, help="view size (default: the checkpoint's)")
+    parser.add_argument("--plots", type=int, default=6, help="eval: top-down PNGs of the first N episodes")
     parser.add_argument("--out", type=Path, default=Path("out/in_process"))
     args = parser.parse_args(argv)
 
@@ -199,23 +201,32 @@ def main(argv=None) -> int:
     options = RolloutOptions(alpha=alpha, dart_noise_deg=args.dart_noise_deg, oracle_stop=args.oracle_stop,
                              never_stop=args.never_stop, record=args.command == "collect", seed=args.seed,
                              oracle_radius=agent.config.waypoint_spacing if agent else 0.5)
-    _, episodes = select_episodes(args.dataset, args.split, args.per_category, None)
+    r2r, episodes = select_episodes(args.dataset, args.split, args.per_category, None)
     episodes = episodes[args.skip:]
     if args.episodes:
         episodes = episodes[:args.episodes]
     env = VLNCEEnv(args.dataset, split=args.split, width=size, height=size, seed=args.seed)
     rollout = InProcessRollout(env, agent, options)
     args.out.mkdir(parents=True, exist_ok=True)
-    rows = []
+    rows, runs = [], []
     for episode in tqdm(episodes, desc=f"{args.command} {args.split}", unit="episode"):
         outcome = rollout.run(episode.episode_id)
         rows.append(_row(outcome, episode))
+        if args.command == "eval" and len(runs) < args.plots:
+            runs.append(EpisodeRun(
+                episode_id=str(episode.episode_id), scene_id=episode.scene_id,
+                scene_category=episode.scene_category, instruction=episode.instruction,
+                goal=np.asarray(episode.goal_position), reference_path=np.asarray(episode.reference_path),
+                result=outcome.result, trajectory=np.asarray(outcome.result["trajectory"]),
+                samples=outcome.samples, wall_time_s=outcome.wall_time_s,
+                trajectory_id=str(episode.trajectory_id)))
         if args.command == "collect":
             write_bag(outcome, args.out)
     summary = report.summarise(rows)
     if args.command == "eval":
         report.write_results(args.out, rows, summary, {"checkpoint": str(checkpoint), "split": args.split,
                                                        "options": options.__dict__})
+        plot_runs(runs, r2r, args.out)
     else:
         (args.out / "collect_summary.json").write_text(json.dumps({"summary": summary,
                                                                    "options": options.__dict__}, indent=1))
