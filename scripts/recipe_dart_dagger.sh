@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# The exact commands that trained the bundled checkpoint (session 3, 2026-12-15), in process:
-# clean + DART expert demonstrations, BC, one DAgger round (alpha 0.10, 120 rollouts, one per
-# training route), fine-tune. About 75 CPU minutes on 2 cores. Each step skips work it finds done.
+# Session 3's recipe (2026-12-15), in process: clean + DART expert demonstrations, BC, one DAgger
+# round (alpha 0.10, 120 rollouts, one per training route), fine-tune. About 60 CPU minutes on
+# 2 cores; each step skips work it finds done. Its results are in docs/diagnosis.md; it did not
+# beat the bundled checkpoint's SR, so it is not bundled. Usage: scripts/recipe_dart_dagger.sh [OUT]
 set -euo pipefail
-cd "$(dirname "$0")/../../../.."
+cd "$(dirname "$0")/.."
 . ./env.sh
 export OMP_NUM_THREADS=1
 out=${1:-runs/q}
@@ -20,4 +21,4 @@ ros2 run difnav_policy train --bags "$out/bags/expert" "$out/bags/dart1" --val-b
 ros2 run difnav_policy train --bags "$out/bags/expert" "$out/bags/dart1" "$out/bags/round1" \
   --val-bags "$out/bags/val_seen_expert" --init "$out/e1_lang.pt" --steps 600 --batch-size 64 \
   --lr 2e-4 --num-threads 2 --val-every 200 --out "$out/e3_round1.pt"
-python scripts/bundle_checkpoint.py "$out/e3_round1.pt"
+python -m difnav_policy.evaluation.in_process eval --checkpoint "$out/e3_round1.pt" --split val_seen --out "$out/eval_val_seen"
