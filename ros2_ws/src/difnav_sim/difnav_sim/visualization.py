@@ -150,6 +150,13 @@ def plot_topdown(scene: Scene, out_png, trajectory=None, reference_path=None, sa
         if ax.get_legend_handles_labels()[0]:
             ax.legend(loc="upper right", fontsize=7)
     fig.suptitle(title if title is not None else scene.scene_id)
+    return save_figure(fig, out_png)
+
+
+def save_figure(fig, out_png) -> Path:
+    """Lay out, write (creating the folder) and close a matplotlib figure; returns the path."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     out_png = Path(out_png)
     out_png.parent.mkdir(parents=True, exist_ok=True)

@@ -90,9 +90,6 @@ def plot_learning_curves(history: list[dict], out_png: Path, title: str = "") ->
         ax.grid(alpha=0.3)
     if title:
         fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    out_png = Path(out_png)
-    out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png, dpi=110)
-    plt.close(fig)
-    return out_png
+    from difnav_sim.visualization import save_figure
+
+    return save_figure(fig, out_png)
