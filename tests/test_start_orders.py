@@ -81,6 +81,17 @@ def assert_episode_ends(ros_node, results, logs, timeout=120):
     return result
 
 
+def start_an_episode_and_decide(processes, ros_node, dataset, checkpoint, goals, logs, max_steps):
+    """Simulator and navigator up, one instruction, until the navigator's first decision."""
+    simulator(processes, "simulator", dataset, "-p", f"max_steps:={max_steps}")
+    navigator(processes, "navigator", checkpoint)
+    assert spin_until(ros_node, lambda: episode_started(processes, "simulator")
+                      and "loaded checkpoint" in processes.log("navigator"), 120), logs()
+    processes.ros2_run("instruct", "difnav_policy", "instruct", "walk to the kitchen")
+    assert spin_until(ros_node, lambda: goals or "decision 1:" in processes.log("navigator"),
+                      120), logs()
+
+
 def test_a_navigator_started_before_the_simulator(processes, ros_node, tiny_dataset,
                                                   tiny_checkpoint):
     results = listen_for_results(ros_node)
@@ -101,13 +112,7 @@ def test_a_simulator_restarted_mid_episode(processes, ros_node, tiny_dataset, ti
     goals = listen_for_goals(ros_node)
     logs = logs_of(processes, "navigator", "simulator", "instruct", "simulator_2", "instruct_2")
     # A long first episode, so that it is still running when its simulator is stopped.
-    simulator(processes, "simulator", tiny_dataset, "-p", "max_steps:=500")
-    navigator(processes, "navigator", tiny_checkpoint)
-    assert spin_until(ros_node, lambda: episode_started(processes, "simulator")
-                      and "loaded checkpoint" in processes.log("navigator"), 120), logs()
-    processes.ros2_run("instruct", "difnav_policy", "instruct", "walk to the kitchen")
-    assert spin_until(ros_node, lambda: goals or "decision 1:" in processes.log("navigator"),
-                      120), logs()
+    start_an_episode_and_decide(processes, ros_node, tiny_dataset, tiny_checkpoint, goals, logs, 500)
     assert sigterm(processes, ros_node, "simulator") == 0, logs()
 
     # The stopped simulator ends its episode with "shutdown"; then a new one starts its own.
@@ -125,13 +130,7 @@ def test_a_navigator_restarted_mid_episode(processes, ros_node, tiny_dataset, ti
     results = listen_for_results(ros_node)
     goals = listen_for_goals(ros_node)
     logs = logs_of(processes, "simulator", "navigator", "instruct", "navigator_2", "instruct_2")
-    simulator(processes, "simulator", tiny_dataset, "-p", "max_steps:=8")
-    navigator(processes, "navigator", tiny_checkpoint)
-    assert spin_until(ros_node, lambda: episode_started(processes, "simulator")
-                      and "loaded checkpoint" in processes.log("navigator"), 120), logs()
-    processes.ros2_run("instruct", "difnav_policy", "instruct", "walk to the kitchen")
-    assert spin_until(ros_node, lambda: goals or "decision 1:" in processes.log("navigator"),
-                      120), logs()
+    start_an_episode_and_decide(processes, ros_node, tiny_dataset, tiny_checkpoint, goals, logs, 8)
     assert sigterm(processes, ros_node, "navigator") == 0, logs()
     # The episode may have ended meanwhile (the navigator stopped, or max_steps); what matters
     # is that a new navigator ends the episode it is instructed in.
