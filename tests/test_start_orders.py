@@ -145,15 +145,10 @@ def test_a_navigator_restarted_mid_episode(processes, ros_node, tiny_dataset, ti
     assert "decision 1:" in processes.log("navigator_2"), logs()
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "instruct publishes (volatile) as soon as get_subscription_count() > 0, i.e. once it has "
-    "matched ANY /instruction subscriber; dagger_expert also subscribes to /instruction (to record "
-    "it), so instruct publishes, is acked by dagger_expert and exits before it has matched the "
-    "navigator, which never gets the instruction ('new instruction' absent from its log), makes no "
-    "decision, and the episode never ends (a discovery race: 2 of 2 runs here; 1 of 3 bare "
-    "`instruct` calls with only navigator + dagger_expert up)"))
 def test_a_dagger_expert_that_starts_after_the_episode_began(processes, ros_node, tiny_dataset,
                                                              tiny_checkpoint, tmp_path):
+    """instruct waits for the navigator itself, not for whichever /instruction reader it
+    discovers first (dagger_expert reads it too)."""
     from difnav_policy.data.bags import list_episode_bags, read_episode_bag
 
     results = listen_for_results(ros_node)

@@ -42,7 +42,8 @@ def test_instruct_is_received_by_a_listener_in_another_process(processes, ros_no
 
     heard = []
     ros_node.create_subscription(String, "instruction", lambda m: heard.append(m.data), 10)
-    instruct = processes.ros2_run("instruct", "difnav_policy", "instruct", "walk to the kitchen")
+    instruct = processes.ros2_run("instruct", "difnav_policy", "instruct", "walk to the kitchen",
+                                  "--node", ros_node.get_name())
     assert spin_until(ros_node, lambda: bool(heard) and instruct.poll() is not None, timeout=30), (
         "instruction not received; instruct log:\n" + processes.log("instruct"))
     assert heard == ["walk to the kitchen"]
@@ -53,7 +54,17 @@ def test_instruct_times_out_without_subscriber_with_a_message():
     result = subprocess.run(["ros2", "run", "difnav_policy", "instruct", "--timeout", "1", "go"],
                             capture_output=True, text=True, timeout=30)
     assert result.returncode == 1
-    assert "no subscriber" in result.stderr
+    assert "no node 'navigator' on /instruction" in result.stderr
+
+
+def test_instruct_waits_for_the_navigator_not_for_any_reader(processes, ros_node):
+    """Another reader of /instruction (dagger_expert records it) does not satisfy the wait."""
+    from std_msgs.msg import String
+
+    ros_node.create_subscription(String, "instruction", lambda m: None, 10)
+    instruct = processes.ros2_run("instruct", "difnav_policy", "instruct", "--timeout", "2", "go")
+    assert instruct.wait(30) == 1, processes.log("instruct")
+    assert "no node 'navigator'" in processes.log("instruct")
 
 
 def test_instruct_rejects_empty_instruction():

@@ -1,7 +1,9 @@
 """`ros2 run difnav_policy instruct "TEXT"`: publish one instruction on /instruction.
 
-Waits for a subscriber (the navigator), publishes once, and exits when every subscriber has
-acknowledged it (reliable QoS), or after a timeout with a message and a non-zero exit status.
+Waits for the navigator's subscription (by node name, --node; other readers such as
+dagger_expert may be discovered first and must not satisfy the wait), publishes once, and exits
+when every subscriber has acknowledged it (reliable QoS), or after a timeout with a message and a
+non-zero exit status.
 """
 
 import argparse
@@ -29,6 +31,8 @@ def parse_args(argv):
     parser.add_argument("text", help="the instruction, e.g. \"walk to the kitchen\"")
     parser.add_argument("--timeout", type=float, default=10.0,
                         help="seconds to wait for a subscriber and its acknowledgement (default 10)")
+    parser.add_argument("--node", default="navigator",
+                        help="wait until this node subscribes (default navigator; '' = any subscriber)")
     return parser.parse_args(argv)
 
 
@@ -45,10 +49,19 @@ def main(argv=None):
         publisher = node.create_publisher(String, "instruction", INSTRUCTION_QOS)
         topic = publisher.topic_name
         deadline = node.get_clock().now() + Duration(seconds=args.timeout)
-        while publisher.get_subscription_count() == 0:
+        def matched() -> bool:
+            if publisher.get_subscription_count() == 0:
+                return False
+            if not args.node:
+                return True
+            return any(info.node_name == args.node for info in node.get_subscriptions_info_by_topic(topic))
+
+        while not matched():
             if node.get_clock().now() > deadline:
-                print(f"instruct: no subscriber on {topic} after {args.timeout:.1f} s; "
-                      "is the navigator running (same ROS_DOMAIN_ID)?", file=sys.stderr)
+                who = f"node '{args.node}'" if args.node else "subscriber"
+                print(f"instruct: no {who} on {topic} after {args.timeout:.1f} s; "
+                      "is the navigator running (same ROS_DOMAIN_ID)? --node names another reader",
+                      file=sys.stderr)
                 return 1
             rclpy.spin_once(node, timeout_sec=0.05)
         publisher.publish(String(data=args.text))
