@@ -1,26 +1,5 @@
-"""QoS profiles of the DifNav streams, chosen per stream (shared by the policy nodes).
+"""QoS profiles of the DifNav streams for the policy nodes: those of difnav_sim.nodes.qos, the
+simulator's, so both ends of every stream use one definition."""
 
-The simulator (difnav_sim, which does not depend on this package) publishes with its own copies
-of these profiles; tests/test_qos.py checks that the two stay the same.
-"""
-
-from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy,
-                       qos_profile_sensor_data)
-
-# Panoramas and odometry: keep only the newest (a stale one is dropped, never queued). Reliable
-# and transient local by default because the simulator is lock-step: it publishes one panorama
-# and one odometry per executed goal, and a reader that matches a moment late (a navigator
-# started after the episode began) must still get both or the episode stalls.
-# Robots' cameras and odometry (volatile, often best effort) are matched with the `sensor_qos`
-# parameter: a best-effort volatile reader also matches the simulator's publishers.
-PANORAMA_QOS = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
-                          reliability=QoSReliabilityPolicy.RELIABLE,
-                          durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
-PANORAMA_SENSOR_QOS = qos_profile_sensor_data
-ODOM_QOS = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
-                      reliability=QoSReliabilityPolicy.RELIABLE,
-                      durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
-ODOM_SENSOR_QOS = qos_profile_sensor_data
-COMMAND_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
-EPISODE_QOS = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
-                         durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
+from difnav_sim.nodes.qos import (COMMAND_QOS, EPISODE_QOS, ODOM_QOS, ODOM_SENSOR_QOS,  # noqa: F401
+                                  PANORAMA_QOS, PANORAMA_SENSOR_QOS)

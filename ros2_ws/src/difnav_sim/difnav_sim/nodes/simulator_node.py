@@ -17,7 +17,6 @@ from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
@@ -25,22 +24,11 @@ from std_msgs.msg import Header
 from difnav_msgs.msg import EpisodeInfo, EpisodeResult, Panorama, StopDecision
 from difnav_msgs.srv import OracleWaypoint, StartEpisode
 from difnav_sim.nodes import messages
+from difnav_sim.nodes.qos import COMMAND_QOS, EPISODE_QOS, ODOM_QOS, PANORAMA_QOS
 from difnav_sim.nodes.signals import StopSignals
 from difnav_sim.tasks.env import EpisodeNotFoundError, InvalidGoalError, VLNCEEnv
 
 MAX_DECISIONS = 75
-# The profiles of difnav_policy.nodes.qos (this package does not depend on difnav_policy;
-# tests/test_qos.py keeps the two the same). Transient local: a reader matching a moment
-# after the (single, lock-step) panorama and odometry of a decision still gets them.
-PANORAMA_QOS = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
-                          reliability=QoSReliabilityPolicy.RELIABLE,
-                          durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
-ODOM_QOS = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
-                      reliability=QoSReliabilityPolicy.RELIABLE,
-                      durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
-COMMAND_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
-EPISODE_QOS = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
-                         durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def describe(text):
