@@ -129,3 +129,32 @@ def test_default_dataset_is_generated_once(tmp_path, monkeypatch):
     assert ds.ensure_default_dataset() == target
     assert (target / "dataset.json").stat().st_mtime_ns == stamp
     assert not list((tmp_path / "cache").glob(".default.partial-*"))
+
+
+def _by_id(dataset_dir, split):
+    return {e.episode_id: e for e in load_r2r(ds.split_path(dataset_dir, split))}
+
+
+def test_extra_training_data_leaves_the_standard_splits_unchanged(tiny, tmp_path):
+    out, _ = tiny
+    manifest = ds.make_dataset(tmp_path, scenes_per_category=1, episodes_per_scene=2, seed=5,
+                               min_distance=3.0, max_distance=14.0, progress=False,
+                               extra_train_routes_per_scene=1, extra_train_scenes_per_category=1)
+    for split in ("val_seen", "val_unseen", "train"):
+        standard, extended = _by_id(out, split), _by_id(tmp_path, split)
+        assert set(standard) <= set(extended)
+        for episode_id, a in standard.items():
+            b = extended[episode_id]
+            assert (a.instruction, a.scene_id, a.trajectory_id) == (b.instruction, b.scene_id, b.trajectory_id)
+            assert np.array_equal(a.reference_path, b.reference_path) and a.start_yaw == b.start_yaw
+    train = manifest["splits"]["train"]
+    # per category: 2 + 1 routes in the seen scene, 2 + 1 in the extra train-only scene
+    assert all(c["trajectories"] == 6 and len(c["scenes"]) == 2 for c in train["per_category"].values())
+    assert manifest["config"]["extra_train_scenes_per_category"] == 1
+    # the train-only scenes are new: neither val_seen's nor val_unseen's
+    extra_scenes = {s for c in train["per_category"].values() for s in c["scenes"]}
+    held_out = {s for split in ("val_seen", "val_unseen")
+                for c in manifest["splits"][split]["per_category"].values() for s in c["scenes"]}
+    assert len(extra_scenes - held_out) == 3 and not (extra_scenes - held_out) & held_out
+    with pytest.raises(ValueError, match="extra_train"):
+        ds.make_dataset(tmp_path / "bad", extra_train_routes_per_scene=-1, progress=False)

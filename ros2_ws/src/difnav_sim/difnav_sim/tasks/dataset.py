@@ -227,12 +227,19 @@ def make_dataset(out_dir, categories: Sequence[str] | None = None, scenes_per_ca
                  episodes_per_scene: int = 4, seed: int = 0, min_distance: float = 4.0,
                  max_distance: float = 14.0, unseen_scenes_per_category: int | None = None,
                  val_episodes_per_scene: int | None = None, instructions_per_route: int = 3,
-                 facing_away: float = 0.25, between_floors: float = 0.5, progress: bool = True) -> dict:
+                 facing_away: float = 0.25, between_floors: float = 0.5, progress: bool = True,
+                 extra_train_routes_per_scene: int = 0, extra_train_scenes_per_category: int = 0) -> dict:
     """Generate scenes and R2R-CE splits under out_dir; returns the manifest (also dataset.json).
 
     episodes_per_scene counts routes (trajectories) per scene in train; val_seen and val_unseen
     use val_episodes_per_scene (default: half, at least 1). Each route becomes
     instructions_per_route episodes. Stairs scenes make between_floors of their routes change level.
+
+    More training data without touching the evaluation splits: extra_train_routes_per_scene adds
+    train routes to every seen scene and extra_train_scenes_per_category adds train-only scenes
+    (each with episodes_per_scene + extra_train_routes_per_scene routes). Both are drawn after the
+    standard splits from their own random streams, so val_seen, val_unseen and the first
+    episodes_per_scene train routes (ids included) are the same as without them.
     """
     from ..navigation.navigability import NavigableFloor
     from ..scenes.procedural import CATEGORIES, generate_scene
@@ -244,13 +251,24 @@ def make_dataset(out_dir, categories: Sequence[str] | None = None, scenes_per_ca
         raise ValueError(f"unknown scene categories {unknown}; known: {list(CATEGORIES)}")
     if scenes_per_category < 1 or episodes_per_scene < 1 or instructions_per_route < 1:
         raise ValueError("scenes_per_category, episodes_per_scene and instructions_per_route must be >= 1")
+    if extra_train_routes_per_scene < 0 or extra_train_scenes_per_category < 0:
+        raise ValueError("extra_train_routes_per_scene and extra_train_scenes_per_category must be >= 0")
     if not 0 < min_distance < max_distance:
         raise ValueError(f"need 0 < min_distance < max_distance, got {min_distance}, {max_distance}")
     unseen = max(1, scenes_per_category // 2) if unseen_scenes_per_category is None else unseen_scenes_per_category
     val_routes = max(1, episodes_per_scene // 2) if val_episodes_per_scene is None else val_episodes_per_scene
     out = Path(out_dir)
     (out / MANIFEST).unlink(missing_ok=True)
-    plan = [(c, k, k < scenes_per_category) for c in categories for k in range(scenes_per_category + unseen)]
+    standard = scenes_per_category + unseen
+    # (category, scene index, {split: routes}, route stream): the standard splits first, then the
+    # extra training routes and scenes, so that adding extras never changes the standard episodes.
+    plan = [(c, k, {"train": episodes_per_scene, "val_seen": val_routes} if k < scenes_per_category
+             else {"val_unseen": val_routes}, 0) for c in categories for k in range(standard)]
+    if extra_train_routes_per_scene:
+        plan += [(c, k, {"train": extra_train_routes_per_scene}, 1)
+                 for c in categories for k in range(scenes_per_category)]
+    plan += [(c, standard + j, {"train": episodes_per_scene + extra_train_routes_per_scene}, 0)
+             for c in categories for j in range(extra_train_scenes_per_category)]
     split_episodes: dict[str, list[Episode]] = {s: [] for s in SPLITS}
     scenes_of: dict[str, dict[str, list[str]]] = {s: {c: [] for c in categories} for s in SPLITS}
     counter = _Counter()
@@ -259,24 +277,29 @@ def make_dataset(out_dir, categories: Sequence[str] | None = None, scenes_per_ca
         bar = tqdm(plan, desc="scenes", unit="scene", disable=not progress, file=sys.stderr)
     except ImportError:
         bar = plan
-    for category, k, seen in bar:
+    scenes: dict[str, tuple] = {}
+    for category, k, wanted, stream in bar:
         scene_seed = _scene_seed(seed, CATEGORIES.index(category), k)
-        scene = generate_scene(category, scene_seed)
-        scene.scene_id = f"{category}_{k:03d}"
-        if scene.annotations is not None:
-            scene.annotations.scene_id = scene.scene_id
-        save_scene(scene, out / "scenes" / scene.scene_id)
-        floor = NavigableFloor.from_mesh(scene.mesh)
-        rng = np.random.default_rng(scene_seed)
+        scene_id = f"{category}_{k:03d}"
+        if scene_id not in scenes:
+            scene = generate_scene(category, scene_seed)
+            scene.scene_id = scene_id
+            if scene.annotations is not None:
+                scene.annotations.scene_id = scene.scene_id
+            save_scene(scene, out / "scenes" / scene.scene_id)
+            scenes[scene_id] = (scene, NavigableFloor.from_mesh(scene.mesh))
+        scene, floor = scenes[scene_id]
+        rng = np.random.default_rng(scene_seed if stream == 0 else
+                                    np.random.SeedSequence([scene_seed, stream]))
         levels = scene.annotations.levels if scene.annotations is not None else ()
         climb = between_floors if category == "stairs" else 0.0
-        wanted = {"train": episodes_per_scene, "val_seen": val_routes} if seen else {"val_unseen": val_routes}
         for split, count in wanted.items():
             routes = _routes_or_raise(floor, rng, count, min_distance, max_distance, f"scene {scene.scene_id}",
                                       levels, climb, scene.annotations)
             split_episodes[split].extend(_episodes_for_routes(
                 routes, scene, category, rng, counter, instructions_per_route, facing_away))
-            scenes_of[split][category].append(scene.scene_id)
+            if scene.scene_id not in scenes_of[split][category]:
+                scenes_of[split][category].append(scene.scene_id)
     vocab = _save_splits(out, split_episodes)
     manifest = {
         "generator": "difnav_sim.tasks.dataset", "version": GENERATOR_VERSION,
@@ -284,7 +307,9 @@ def make_dataset(out_dir, categories: Sequence[str] | None = None, scenes_per_ca
                        unseen_scenes_per_category=unseen, episodes_per_scene=episodes_per_scene,
                        val_episodes_per_scene=val_routes, instructions_per_route=instructions_per_route,
                        seed=seed, min_distance=min_distance, max_distance=max_distance,
-                       facing_away=facing_away, between_floors=between_floors),
+                       facing_away=facing_away, between_floors=between_floors,
+                       extra_train_routes_per_scene=extra_train_routes_per_scene,
+                       extra_train_scenes_per_category=extra_train_scenes_per_category),
         "vocab_size": len(vocab),
         "splits": {},
     }
@@ -474,6 +499,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--val-episodes-per-scene", type=int, default=None,
                         help="val_seen / val_unseen routes per scene (default: half of --episodes-per-scene)")
     parser.add_argument("--instructions-per-route", type=int, default=3)
+    parser.add_argument("--extra-train-routes-per-scene", type=int, default=0,
+                        help="more train routes in every seen scene; val_seen and val_unseen stay the same")
+    parser.add_argument("--extra-train-scenes-per-category", type=int, default=0,
+                        help="train-only scenes per category; val_seen and val_unseen stay the same")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--min-distance", type=float, default=DEFAULT_CONFIG["min_distance"])
     parser.add_argument("--max-distance", type=float, default=DEFAULT_CONFIG["max_distance"])
@@ -488,7 +517,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             manifest = make_dataset(
                 out, args.categories, args.scenes_per_category, args.episodes_per_scene, args.seed,
                 args.min_distance, args.max_distance, args.unseen_scenes_per_category,
-                args.val_episodes_per_scene, args.instructions_per_route, progress=not args.no_progress)
+                args.val_episodes_per_scene, args.instructions_per_route, progress=not args.no_progress,
+                extra_train_routes_per_scene=args.extra_train_routes_per_scene,
+                extra_train_scenes_per_category=args.extra_train_scenes_per_category)
         except (ValueError, RouteSamplingError) as error:
             parser.exit(2, f"make_dataset: error: {error}\n")
     print(f"dataset in {out}")
