@@ -158,3 +158,20 @@ def test_extra_training_data_leaves_the_standard_splits_unchanged(tiny, tmp_path
     assert len(extra_scenes - held_out) == 3 and not (extra_scenes - held_out) & held_out
     with pytest.raises(ValueError, match="extra_train"):
         ds.make_dataset(tmp_path / "bad", extra_train_routes_per_scene=-1, progress=False)
+
+
+def test_shared_start_routes_differ_only_by_goal(tmp_path):
+    ds.make_dataset(tmp_path, categories=["open_area"], scenes_per_category=1, episodes_per_scene=1,
+                    seed=5, min_distance=3.0, max_distance=14.0, progress=False,
+                    extra_train_routes_per_scene=6, goals_per_start=3)
+    added = [e for e in load_r2r(ds.split_path(tmp_path, "train")) if int(e.trajectory_id) >= 1]
+    groups: dict[tuple, set] = {}
+    for e in added:
+        pose = (tuple(np.round(e.start_position, 6)), round(e.start_yaw, 9))
+        groups.setdefault(pose, set()).add(e.trajectory_id)
+    assert sorted(len(g) for g in groups.values()) == [3, 3]  # two starts, three routes each
+    for members in groups.values():
+        goals = [next(e.goal_position for e in added if e.trajectory_id == t) for t in members]
+        assert min(np.linalg.norm(a[:2] - b[:2]) for i, a in enumerate(goals) for b in goals[i + 1:]) > 0.5
+    with pytest.raises(ValueError, match="goals_per_start"):
+        ds.make_dataset(tmp_path / "bad", goals_per_start=0, progress=False)

@@ -48,6 +48,7 @@ class Route:
     goal: np.ndarray
     geodesic_distance: float
     path: np.ndarray  # [M, 3], 0.25 m apart, start and goal included
+    start_group: int = -1  # routes with the same group >= 0 share the start (and the start yaw)
 
 
 def _scene_seed(seed: int, category_index: int, scene_index: int) -> int:
@@ -122,10 +123,64 @@ def sample_routes(floor, rng: np.random.Generator, count: int, min_distance: flo
     return routes
 
 
+def sample_shared_start_routes(floor, rng: np.random.Generator, count: int, goals_per_start: int,
+                               min_distance: float, max_distance: float, levels: Sequence[float] = (),
+                               between_floors: float = 0.0, spacing: float = 0.25, goal_candidates: int = 96,
+                               max_attempts: int | None = None, annotations=None) -> list[Route]:
+    """Like sample_routes, but in groups of goals_per_start routes from one start to goals far
+    apart. From a shared start (and start yaw) only the instruction says which way to go, so a
+    policy cannot learn the expert's first moves from the start panorama alone; with one route
+    per start it can, and then it never needs the language on its training routes."""
+    from ..navigation.geodesic import field_for, shortest_path
+
+    sampler = _IndoorSampler(floor, annotations, rng)
+    routes: list[Route] = []
+    attempts, group = 0, 0
+    max_attempts = max_attempts or 40 * max(count, 1)
+    level_heights = np.asarray(sorted(levels), dtype=np.float64)
+    multi_level = len(level_heights) > 1
+    while len(routes) < count and attempts < max_attempts:
+        attempts += 1
+        start = sampler.sample()
+        if start is None:
+            continue
+        field = field_for(floor, start)  # geodesic distance is symmetric: one field serves all goals
+        goals = [sampler.sample() for _ in range(goal_candidates)]
+        goals = np.array([p for p in goals if p is not None], dtype=np.float64).reshape(-1, 3)
+        distances = np.asarray(field.distance(goals), dtype=np.float64).reshape(-1)
+        ok = np.flatnonzero(np.isfinite(distances) & (distances >= min_distance) & (distances <= max_distance))
+        if len(ok) < goals_per_start:
+            continue
+        # farthest-point choice: goals spread apart, so the routes leave the start in different ways
+        chosen = [int(rng.choice(ok))]
+        while len(chosen) < goals_per_start:
+            gap = np.min(np.linalg.norm(goals[ok][:, None, :2] - goals[chosen][None, :, :2], axis=2), axis=1)
+            chosen.append(int(ok[int(np.argmax(gap))]))
+        if multi_level and len(routes) < math.ceil(between_floors * count):
+            rise = 0.5 * float(np.min(np.diff(level_heights)))
+            if not any(abs(goals[k, 2] - start[2]) > rise for k in chosen):
+                continue
+        members = []
+        for k in chosen[:count - len(routes)]:
+            # the path back from the goal through the start's field, reversed: no field per goal
+            path = np.asarray(shortest_path(floor, goals[k], start, spacing=spacing), dtype=np.float64)[::-1]
+            if len(path) < 2 or not np.all(np.isfinite(path)):
+                break
+            members.append(Route(path[0], path[-1], float(distances[k]), np.ascontiguousarray(path), group))
+        if len(members) == len(chosen[:count - len(routes)]):
+            routes.extend(members)
+            group += 1
+    return routes
+
+
 def _routes_or_raise(floor, rng, count, min_distance, max_distance, where: str, levels=(), between_floors=0.0,
-                     annotations=None) -> list[Route]:
-    routes = sample_routes(floor, rng, count, min_distance, max_distance, levels, between_floors,
-                           annotations=annotations)
+                     annotations=None, goals_per_start: int = 1) -> list[Route]:
+    if goals_per_start > 1:
+        routes = sample_shared_start_routes(floor, rng, count, goals_per_start, min_distance, max_distance,
+                                            levels, between_floors, annotations=annotations)
+    else:
+        routes = sample_routes(floor, rng, count, min_distance, max_distance, levels, between_floors,
+                               annotations=annotations)
     if not routes:
         raise RouteSamplingError(f"{where}: no route with geodesic distance in [{min_distance}, {max_distance}] m")
     return routes
@@ -199,8 +254,11 @@ def _metres_words(distance: float) -> str:
 def _episodes_for_routes(routes: list[Route], scene, category: str, rng: np.random.Generator,
                          counter: _Counter, instructions_per_route: int, facing_away: float) -> list[Episode]:
     episodes = []
+    group_yaw: dict[int, float] = {}
     for route in routes:
         yaw = _start_yaw(rng, route.path, facing_away)
+        if route.start_group >= 0:  # one start pose per group: only the instruction differs
+            yaw = group_yaw.setdefault(route.start_group, yaw)
         generator_seed = int(rng.integers(2**31))
         if _describable(scene.annotations):
             texts = InstructionGenerator(seed=generator_seed).generate(
@@ -228,7 +286,8 @@ def make_dataset(out_dir, categories: Sequence[str] | None = None, scenes_per_ca
                  max_distance: float = 14.0, unseen_scenes_per_category: int | None = None,
                  val_episodes_per_scene: int | None = None, instructions_per_route: int = 3,
                  facing_away: float = 0.25, between_floors: float = 0.5, progress: bool = True,
-                 extra_train_routes_per_scene: int = 0, extra_train_scenes_per_category: int = 0) -> dict:
+                 extra_train_routes_per_scene: int = 0, extra_train_scenes_per_category: int = 0,
+                 goals_per_start: int = 1) -> dict:
     """Generate scenes and R2R-CE splits under out_dir; returns the manifest (also dataset.json).
 
     episodes_per_scene counts routes (trajectories) per scene in train; val_seen and val_unseen
@@ -239,7 +298,9 @@ def make_dataset(out_dir, categories: Sequence[str] | None = None, scenes_per_ca
     train routes to every seen scene and extra_train_scenes_per_category adds train-only scenes
     (each with episodes_per_scene + extra_train_routes_per_scene routes). Both are drawn after the
     standard splits from their own random streams, so val_seen, val_unseen and the first
-    episodes_per_scene train routes (ids included) are the same as without them.
+    episodes_per_scene train routes (ids included) are the same as without them. With
+    goals_per_start > 1 the extra routes come in groups that share a start pose and go to
+    different goals (see sample_shared_start_routes).
     """
     from ..navigation.navigability import NavigableFloor
     from ..scenes.procedural import CATEGORIES, generate_scene
@@ -251,6 +312,8 @@ def make_dataset(out_dir, categories: Sequence[str] | None = None, scenes_per_ca
         raise ValueError(f"unknown scene categories {unknown}; known: {list(CATEGORIES)}")
     if scenes_per_category < 1 or episodes_per_scene < 1 or instructions_per_route < 1:
         raise ValueError("scenes_per_category, episodes_per_scene and instructions_per_route must be >= 1")
+    if goals_per_start < 1:
+        raise ValueError(f"goals_per_start must be >= 1, got {goals_per_start}")
     if extra_train_routes_per_scene < 0 or extra_train_scenes_per_category < 0:
         raise ValueError("extra_train_routes_per_scene and extra_train_scenes_per_category must be >= 0")
     if not 0 < min_distance < max_distance:
@@ -260,14 +323,14 @@ def make_dataset(out_dir, categories: Sequence[str] | None = None, scenes_per_ca
     out = Path(out_dir)
     (out / MANIFEST).unlink(missing_ok=True)
     standard = scenes_per_category + unseen
-    # (category, scene index, {split: routes}, route stream): the standard splits first, then the
+    # (category, scene index, {split: routes}, route stream, extra): the standard splits first, then the
     # extra training routes and scenes, so that adding extras never changes the standard episodes.
     plan = [(c, k, {"train": episodes_per_scene, "val_seen": val_routes} if k < scenes_per_category
-             else {"val_unseen": val_routes}, 0) for c in categories for k in range(standard)]
+             else {"val_unseen": val_routes}, 0, False) for c in categories for k in range(standard)]
     if extra_train_routes_per_scene:
-        plan += [(c, k, {"train": extra_train_routes_per_scene}, 1)
+        plan += [(c, k, {"train": extra_train_routes_per_scene}, 1, True)
                  for c in categories for k in range(scenes_per_category)]
-    plan += [(c, standard + j, {"train": episodes_per_scene + extra_train_routes_per_scene}, 0)
+    plan += [(c, standard + j, {"train": episodes_per_scene + extra_train_routes_per_scene}, 0, True)
              for c in categories for j in range(extra_train_scenes_per_category)]
     split_episodes: dict[str, list[Episode]] = {s: [] for s in SPLITS}
     scenes_of: dict[str, dict[str, list[str]]] = {s: {c: [] for c in categories} for s in SPLITS}
@@ -278,7 +341,7 @@ def make_dataset(out_dir, categories: Sequence[str] | None = None, scenes_per_ca
     except ImportError:
         bar = plan
     scenes: dict[str, tuple] = {}
-    for category, k, wanted, stream in bar:
+    for category, k, wanted, stream, extra in bar:
         scene_seed = _scene_seed(seed, CATEGORIES.index(category), k)
         scene_id = f"{category}_{k:03d}"
         if scene_id not in scenes:
@@ -295,7 +358,7 @@ def make_dataset(out_dir, categories: Sequence[str] | None = None, scenes_per_ca
         climb = between_floors if category == "stairs" else 0.0
         for split, count in wanted.items():
             routes = _routes_or_raise(floor, rng, count, min_distance, max_distance, f"scene {scene.scene_id}",
-                                      levels, climb, scene.annotations)
+                                      levels, climb, scene.annotations, goals_per_start if extra else 1)
             split_episodes[split].extend(_episodes_for_routes(
                 routes, scene, category, rng, counter, instructions_per_route, facing_away))
             if scene.scene_id not in scenes_of[split][category]:
@@ -309,7 +372,8 @@ def make_dataset(out_dir, categories: Sequence[str] | None = None, scenes_per_ca
                        seed=seed, min_distance=min_distance, max_distance=max_distance,
                        facing_away=facing_away, between_floors=between_floors,
                        extra_train_routes_per_scene=extra_train_routes_per_scene,
-                       extra_train_scenes_per_category=extra_train_scenes_per_category),
+                       extra_train_scenes_per_category=extra_train_scenes_per_category,
+                       goals_per_start=goals_per_start),
         "vocab_size": len(vocab),
         "splits": {},
     }
@@ -503,6 +567,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="more train routes in every seen scene; val_seen and val_unseen stay the same")
     parser.add_argument("--extra-train-scenes-per-category", type=int, default=0,
                         help="train-only scenes per category; val_seen and val_unseen stay the same")
+    parser.add_argument("--goals-per-start", type=int, default=1,
+                        help="extra train routes in groups sharing a start pose, each to another goal")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--min-distance", type=float, default=DEFAULT_CONFIG["min_distance"])
     parser.add_argument("--max-distance", type=float, default=DEFAULT_CONFIG["max_distance"])
@@ -519,7 +585,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 args.min_distance, args.max_distance, args.unseen_scenes_per_category,
                 args.val_episodes_per_scene, args.instructions_per_route, progress=not args.no_progress,
                 extra_train_routes_per_scene=args.extra_train_routes_per_scene,
-                extra_train_scenes_per_category=args.extra_train_scenes_per_category)
+                extra_train_scenes_per_category=args.extra_train_scenes_per_category,
+                goals_per_start=args.goals_per_start)
         except (ValueError, RouteSamplingError) as error:
             parser.exit(2, f"make_dataset: error: {error}\n")
     print(f"dataset in {out}")
