@@ -192,3 +192,33 @@ def test_held_out_validation_is_logged_and_plotted(bag_dir, cache_dir, tmp_path)
         assert math.isfinite(h["val_loss"]) and 0.0 <= h["val_angle_deg"] <= 180.0
         assert 0.0 <= h["val_stop_accuracy"] <= 1.0 and h["val_distance_mae_m"] >= 0.0
     assert out.with_name("val.curves.png").stat().st_size > 1000
+
+
+def test_decision_kinds_and_shuffled_instructions():
+    from difnav_policy.training.validation import decision_kinds, shuffled_instructions
+
+    # newest past point straight behind (bearing 180 deg): travel is forward
+    behind = [0.05, 0.0, -1.0, 0.05, 0.1]
+    batch = {"action": torch.tensor([[[0.5, 0.0]], [[0.5, 0.0]], [[0.0, 0.5]]]),
+             "history_mask": torch.tensor([[False], [True], [True]]),
+             "history_geometry": torch.tensor([[[0.0] * 5], [behind], [behind]]),
+             "instr_tokens": torch.arange(3.0)[:, None, None].expand(3, 2, 4).clone(),
+             "instr_mask": torch.ones(3, 2, dtype=torch.bool)}
+    assert decision_kinds(batch).tolist() == ["first", "straight", "turn"]
+    shuffled = shuffled_instructions(batch, shift=1)
+    assert shuffled["instr_tokens"][:, 0, 0].tolist() == [2.0, 0.0, 1.0]
+    assert torch.equal(shuffled["action"], batch["action"])
+
+
+def test_grounding_table_cli(bag_dir, cache_dir, tmp_path, capsys, monkeypatch):
+    from difnav_policy.training import validation
+    from difnav_policy.training.train import train
+
+    out = tmp_path / "g.pt"
+    train(small_config(), [bag_dir], out, steps=2, batch_size=4, cache_dir=cache_dir, progress=False)
+    monkeypatch.setenv("DIFNAV_FEATURE_CACHE", str(cache_dir))
+    assert validation.main(["--checkpoint", str(out), "--bags", str(bag_dir)]) == 0
+    table = capsys.readouterr().out
+    assert "| first |" in table and "| turn |" in table and "shuffled instruction" in table
+    with pytest.raises(SystemExit):
+        validation.main(["--checkpoint", str(tmp_path / "missing.pt"), "--bags", str(bag_dir)])

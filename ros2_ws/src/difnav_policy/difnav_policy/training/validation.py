@@ -7,7 +7,14 @@ learning-curve picture.
 - angle_deg: mean absolute angle between the sampled waypoint (the executed sample) and the
   expert's, over decisions where the expert moves;
 - distance_mae_m: mean absolute error of the distance head in metres (within distance_norm_m);
-- stop_accuracy: the stop decision against the expert's stop label.
+- stop_accuracy: the stop decision against the expert's stop label;
+- angle_<kind>_deg: the angle error by decision kind (see decision_kinds): the first decision,
+  a turn, straight on.
+
+Language grounding: measure(policy, shuffle_instructions=True) gives each sample another
+sample's instruction. A policy that follows the instruction gets worse; one whose waypoints do
+not change has learnt the route from the panorama and the history alone (`python -m
+difnav_policy.training.validation --checkpoint C --bags DIR` prints both side by side).
 """
 
 from __future__ import annotations
@@ -21,6 +28,34 @@ import torch
 from ..data.features import PackedSamples
 
 
+DECISION_KINDS = ("first", "turn", "straight")
+TURN_DEG = 30.0  # a turn: the expert's waypoint leaves the direction of travel by more than this
+
+
+def _wrap(angle):
+    return np.abs(np.remainder(angle + math.pi, 2 * math.pi) - math.pi)
+
+
+def decision_kinds(batch: dict[str, torch.Tensor]) -> np.ndarray:
+    """Per sample "first" (no history: only the instruction and the panorama tell the way),
+    "turn" (the expert leaves the direction of travel, away from the newest past point, by more
+    than TURN_DEG) or "straight" (the history alone predicts the waypoint well)."""
+    expert = batch["action"][:, 0].numpy()
+    has_past = batch["history_mask"][:, 0].numpy().astype(bool) if batch["history_mask"].shape[1] else \
+        np.zeros(len(expert), dtype=bool)
+    geometry = batch["history_geometry"][:, 0].numpy() if batch["history_geometry"].shape[1] else \
+        np.zeros((len(expert), 5), dtype=np.float32)
+    travel = np.arctan2(-geometry[:, 1], -geometry[:, 2])  # geometry 1, 2: sin, cos of its bearing
+    turn = _wrap(np.arctan2(expert[:, 1], expert[:, 0]) - travel) > math.radians(TURN_DEG)
+    return np.where(~has_past, "first", np.where(turn, "turn", "straight"))
+
+
+def shuffled_instructions(batch: dict[str, torch.Tensor], shift: int = 1) -> dict[str, torch.Tensor]:
+    """The batch with every sample's instruction taken from the sample `shift` places on."""
+    order = torch.roll(torch.arange(batch["instr_tokens"].shape[0]), shift)
+    return dict(batch, instr_tokens=batch["instr_tokens"][order], instr_mask=batch["instr_mask"][order])
+
+
 class HeldOutValidation:
     def __init__(self, packed: PackedSamples, batch_size: int = 64, max_samples: int = 512, seed: int = 0):
         if len(packed) == 0:
@@ -31,13 +66,15 @@ class HeldOutValidation:
         self.seed = seed
 
     @torch.no_grad()
-    def measure(self, policy) -> dict[str, float]:
+    def measure(self, policy, shuffle_instructions: bool = False) -> dict[str, float]:
         was_training = policy.training
         policy.eval()
-        losses, weights, angles, errors, stops = [], [], [], [], []
+        losses, weights, angles, errors, stops, kinds = [], [], [], [], [], []
         generator = torch.Generator(device="cpu")
         try:
             for k, batch in enumerate(self.batches):
+                if shuffle_instructions:
+                    batch = shuffled_instructions(batch, shift=1 + k % max(1, batch["action"].shape[0] - 1))
                 generator.manual_seed(self.seed + k)
                 out = policy.compute_loss(batch, generator=generator)
                 n = batch["action"].shape[0]
@@ -49,7 +86,8 @@ class HeldOutValidation:
                 expert = batch["action"][:, 0].numpy()
                 moving = ~batch["stop"].numpy() & (np.linalg.norm(expert, axis=1) > 1e-3)
                 diff = np.arctan2(chosen[:, 1], chosen[:, 0]) - np.arctan2(expert[:, 1], expert[:, 0])
-                angles.extend(np.abs(np.remainder(diff + math.pi, 2 * math.pi) - math.pi)[moving].tolist())
+                angles.extend(_wrap(diff)[moving].tolist())
+                kinds.extend(decision_kinds(batch)[moving].tolist())
                 norm = policy.config.distance_norm_m
                 truth = np.clip(batch["distance"].numpy(), 0.0, norm)
                 predicted = act.predicted_distance.cpu().numpy()
@@ -58,10 +96,16 @@ class HeldOutValidation:
                 stops.extend((act.stop.cpu().numpy() == batch["stop"].numpy()).tolist())
         finally:
             policy.train(was_training)
-        return {"val_loss": sum(losses) / sum(weights),
-                "val_angle_deg": math.degrees(float(np.mean(angles))) if angles else math.nan,
-                "val_distance_mae_m": float(np.mean(errors)) if errors else math.nan,
-                "val_stop_accuracy": float(np.mean(stops))}
+        angles_arr, kinds_arr = np.asarray(angles), np.asarray(kinds)
+        out = {"val_loss": sum(losses) / sum(weights),
+               "val_angle_deg": math.degrees(float(np.mean(angles_arr))) if angles else math.nan,
+               "val_distance_mae_m": float(np.mean(errors)) if errors else math.nan,
+               "val_stop_accuracy": float(np.mean(stops))}
+        for kind in DECISION_KINDS:
+            picked = angles_arr[kinds_arr == kind] if angles else angles_arr
+            out[f"val_angle_{kind}_deg"] = math.degrees(float(np.mean(picked))) if len(picked) else math.nan
+            out[f"val_count_{kind}"] = int(len(picked))
+        return out
 
 
 def plot_learning_curves(history: list[dict], out_png: Path, title: str = "") -> Path | None:
@@ -93,3 +137,45 @@ def plot_learning_curves(history: list[dict], out_png: Path, title: str = "") ->
     from difnav_sim.visualization import save_figure
 
     return save_figure(fig, out_png)
+
+
+def grounding_table(policy, packed: PackedSamples, max_samples: int = 4096, seed: int = 0) -> str:
+    """Markdown: held-out waypoint angle error by decision kind, with the true instructions and
+    with shuffled ones. The gap is what the instruction is worth to the policy."""
+    validation = HeldOutValidation(packed, max_samples=max_samples, seed=seed)
+    true, shuffled = validation.measure(policy), validation.measure(policy, shuffle_instructions=True)
+    lines = ["| decisions | count | angle error, true instruction [deg] | shuffled instruction [deg] |",
+             "|---|---:|---:|---:|"]
+    for kind in (*DECISION_KINDS, None):
+        key = f"val_angle_{kind}_deg" if kind else "val_angle_deg"
+        count = true[f"val_count_{kind}"] if kind else sum(true[f"val_count_{k}"] for k in DECISION_KINDS)
+        lines.append(f"| {kind or 'all'} | {count} | {true[key]:.1f} | {shuffled[key]:.1f} |")
+    lines.append(f"| distance head MAE [m] | | {true['val_distance_mae_m']:.2f} | {shuffled['val_distance_mae_m']:.2f} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    """`python -m difnav_policy.training.validation --checkpoint C --bags DIR...`: the grounding table."""
+    import argparse
+
+    from ..checkpoint import CheckpointError, load_checkpoint
+    from .train import load_training_data
+
+    parser = argparse.ArgumentParser(prog="python -m difnav_policy.training.validation", description=main.__doc__)
+    parser.add_argument("--checkpoint", required=True, type=Path)
+    parser.add_argument("--bags", nargs="+", required=True, help="held-out expert bag directories")
+    parser.add_argument("--max-samples", type=int, default=4096)
+    parser.add_argument("--num-threads", type=int, default=1)
+    args = parser.parse_args(argv)
+    torch.set_num_threads(args.num_threads)
+    try:
+        policy, _ = load_checkpoint(args.checkpoint)
+        data = load_training_data(policy, args.bags)
+    except (CheckpointError, OSError, ValueError) as error:
+        parser.exit(2, f"validation: error: {error}\n")
+    print(grounding_table(policy, PackedSamples(data.dataset), args.max_samples))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
