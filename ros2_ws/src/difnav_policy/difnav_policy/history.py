@@ -5,7 +5,7 @@ point keeps the frozen features of the panorama seen there (re-encoded by the tr
 panorama encoder at every decision, so those weights receive gradients through history too),
 its pose and the cumulative path length and decision step at which it was reached.
 
-Geometry of a past point seen from the current agent (DifNav's normalisation, facts.md):
+Geometry of a past point seen from the current agent (DifNav's normalisation):
   [Euclidean distance / 30, sin(bearing), cos(bearing), path distance / 30, steps / 10]
 where bearing is the direction to the past point in the current agent frame (x forward,
 y left, counter-clockwise positive), path distance is the length travelled since that point

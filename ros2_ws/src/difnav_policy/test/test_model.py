@@ -60,6 +60,17 @@ def test_presets_and_dict_round_trip():
         DifNavConfig.from_dict({"hidden": 3})
 
 
+def test_from_dict_drops_the_legacy_empty_extra():
+    """Checkpoints written before the never-read field `extra` was removed store "extra": {}."""
+    cpu = DifNavConfig.preset("cpu")
+    assert "extra" not in cpu.to_dict()
+    assert DifNavConfig.from_dict({**cpu.to_dict(), "extra": {}}) == cpu
+    with pytest.raises(ValueError, match="'extra' was removed"):
+        DifNavConfig.from_dict({**cpu.to_dict(), "extra": {"note": 1}})
+    with pytest.raises(ValueError, match=r"unknown DifNavConfig keys: \['hidden'\]"):
+        DifNavConfig.from_dict({**cpu.to_dict(), "extra": {}, "hidden": 3})
+
+
 def test_efficientnet_classifies_a_photograph():
     """The wheel's ImageNet weights load: Grace Hopper's portrait is a 'military uniform' (652)."""
     import matplotlib

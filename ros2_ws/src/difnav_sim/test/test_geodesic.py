@@ -4,10 +4,11 @@ import numpy as np
 import pytest
 import trimesh
 
-from difnav_sim.bench_navigation import box, room_mesh, two_level_mesh
+from difnav_sim.bench_navigation import box, two_level_mesh
 from difnav_sim.navigation.geodesic import (
     GeodesicField, UnreachableError, geodesic_distance, shortest_path)
 from difnav_sim.navigation.navigability import NavigableFloor
+from mesh_helpers import room_mesh
 
 RADIUS = 0.15
 

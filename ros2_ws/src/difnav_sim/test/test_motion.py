@@ -4,10 +4,11 @@ import numpy as np
 import pytest
 import trimesh
 
-from difnav_sim.bench_navigation import box, room_mesh, staircase, two_level_mesh
+from difnav_sim.bench_navigation import box, staircase, two_level_mesh
 from difnav_sim.navigation.geodesic import shortest_path
 from difnav_sim.navigation.motion import MotionModel
 from difnav_sim.navigation.navigability import NavigableFloor
+from mesh_helpers import room_mesh
 
 
 @pytest.fixture(scope="module")

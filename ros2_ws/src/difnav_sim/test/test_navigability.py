@@ -2,8 +2,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from difnav_sim.bench_navigation import box, room_mesh, staircase, two_level_mesh
+from difnav_sim.bench_navigation import box, staircase, two_level_mesh
 from difnav_sim.navigation.navigability import AgentSpec, NavigableFloor, NoNavigableFloorError
+from mesh_helpers import room_mesh
 
 
 @pytest.fixture(scope="module")

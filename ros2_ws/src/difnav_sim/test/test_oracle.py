@@ -3,11 +3,12 @@ import math
 import numpy as np
 import pytest
 
-from difnav_sim.bench_navigation import room_mesh, two_level_mesh
+from difnav_sim.bench_navigation import two_level_mesh
 from difnav_sim.navigation.geodesic import geodesic_distance, shortest_path
 from difnav_sim.navigation.motion import MotionModel
 from difnav_sim.navigation.navigability import NavigableFloor
 from difnav_sim.navigation.oracle import GeodesicOracle
+from mesh_helpers import room_mesh
 
 
 @pytest.fixture(scope="module")

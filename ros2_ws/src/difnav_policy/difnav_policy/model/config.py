@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 RGB_ENCODERS = ("efficientnet_lite0", "clip")
@@ -14,27 +14,125 @@ STOP_MODES = ("distance", "classification", "weighted_classification")
 SAMPLE_SELECTIONS = ("medoid", "first", "random")
 SCHEDULERS = ("ddpm", "ddim")
 RGB_NORMALISATIONS = ("efficientnet_lite", "imagenet")
+# Removed field that older checkpoints still store, always as {}; from_dict drops it.
+LEGACY_EMPTY_KEY = "extra"
 
 
 @dataclass
 class DifNavConfig:
+    """Everything that defines a DifNav policy; a checkpoint stores it (to_dict) and rebuilds the
+    policy from it (from_dict). Lengths are metres, angles degrees, sizes pixels.
+
+    Args:
+        num_views: Views per panorama. The agent rejects a panorama with another count; the
+            evaluation and DAgger runs ask the simulator for this many.
+        rgb_hw: (height, width) of each RGB view the checkpoint expects; the agent resizes other
+            resolutions to it, and evaluation renders at it.
+        depth_hw: (height, width) of each depth view; the agent resizes other resolutions to it.
+        max_depth: Depth range [m]: depth is divided by it and clipped to [0, 1] before the depth
+            encoder, NaN/inf pixels become max_depth, and evaluation asks the simulator for it.
+        rgb_encoder: Frozen RGB encoder: "efficientnet_lite0" (weights from its wheel, 1280-d) or
+            "clip" (an open_clip image tower from clip_weights).
+        rgb_input_size: Side [px] of the square image fed to EfficientNet-Lite0 (views are
+            resized to it); the CLIP tower uses its own input size.
+        rgb_normalisation: EfficientNet input scaling. "efficientnet_lite" is (x - 127) / 128, the
+            TF reference's training scaling (it gives a more confident, same top-1 ImageNet class
+            on a test photograph than mean/std), the default; "imagenet" is ImageNet mean/std.
+        clip_model_name: open_clip model name, for rgb_encoder "clip".
+        clip_weights: Local open_clip weights file, required by rgb_encoder "clip" (never
+            downloaded).
+        depth_encoder: "cnn": a small CNN trained with the policy; "resnet50": a frozen
+            ResNet-50 loaded from depth_weights.
+        depth_input_size: Side [px] of the square depth image (area resize) fed to the depth
+            encoder.
+        depth_cnn_channels: Output channels of the depth CNN's stride-2 conv stages; the last is
+            its feature size (depth_encoder "cnn" only).
+        depth_weights: Local ResNet-50 depth state dict, required by depth_encoder "resnet50".
+        max_instruction_tokens: MiniLM-L6 tokens kept per instruction (longer ones are
+            truncated); also the size of the instruction position embedding.
+        instruction_layers: Trainable transformer layers over the frozen MiniLM token states
+            (0: projection and embeddings only).
+        hidden_size: Width D of every token and of the state S_t that the heads read.
+        num_heads: Attention heads of every transformer layer; must divide hidden_size.
+        panorama_layers: Transformer layers over the views of one panorama.
+        cross_modal_layers: Layers of trajectory-to-instruction cross-attention followed by
+            self-attention over [panorama; trajectory].
+        dropout: Dropout probability in the transformer layers and on the panorama and
+            instruction embeddings (training only).
+        history_len: Past decision points in the trajectory tokens (paper: 3).
+        history_form: Which past points: "latest" (the history_len most recent), "sparse" (every
+            sparse_stride-th, newest first, at most history_len) or "current_only" (none; then
+            history_len is ignored, see effective_history_len).
+        sparse_stride: Stride, in decisions, of history_form "sparse" (paper: every fourth).
+        max_step_embedding: Size of the embedding table of "decisions since this point"; larger
+            counts share the last entry.
+        episode_progress: Not in the paper: add the episode's progress (decisions / 75, path
+            length / 30 m so far) to the current trajectory token. The paper's state sees only the
+            last history_len points, so its distance head must judge from the images alone how far
+            along the instruction it is.
+        privileged_goal: Diagnosis only, not DifNav: add the goal vector in the agent frame
+            (forward, left, distance; each / 10 m) to the current trajectory token: a point-goal
+            policy that separates control from language grounding (a point-goal policy that fails
+            points at the motion, the labels or the training, not language). Such a checkpoint
+            needs the episode's goal, so only in-process evaluation can run it.
+        action_head: "diffusion" (DifNav), "regression" (MLP to the waypoint, MSE) or "discrete"
+            (the CMA-style STOP / FORWARD / TURN_LEFT / TURN_RIGHT classifier).
+        horizon: Waypoints predicted per decision, each (dx forward, dy left) [m] in the agent
+            frame; episode bags hold one, and the discrete head needs 1.
+        waypoint_spacing: Waypoint distance [m]: the radius of the waypoint asked of the expert
+            in evaluation and DAgger collection, and the initial action normalisation range
+            (+-1.1 * waypoint_spacing per axis) until fit_action_stats sets it from the training
+            actions.
+        down_dims: Channel widths of the 1-D U-Net levels (diffusion head); each must be
+            divisible by unet_groups.
+        diffusion_step_embed_dim: Size of the sinusoidal diffusion-step embedding (even).
+        unet_kernel_size: Kernel size of the U-Net's 1-D convolutions.
+        unet_groups: GroupNorm groups in the U-Net.
+        num_train_timesteps: Diffusion steps of the DDPM noise schedule (squared-cosine betas);
+            training noise always follows DDPM.
+        scheduler: Sampler at inference: "ddpm" or "ddim".
+        num_inference_steps: Denoising steps per sample at inference (<= num_train_timesteps).
+        num_samples: Waypoint samples per decision when DifNavPolicy.act is not told otherwise
+            (the navigator passes its own num_samples parameter).
+        sample_selection: Which sample is executed: "medoid" (smallest summed distance to the
+            others: one from the densest mode, never an average of modes), "first" or "random".
+        regression_hidden: Hidden width of the regression head's MLP and of the discrete head's
+            classifier.
+        forward_step_m: Forward step [m] of the discrete head's FORWARD (VLN-CE: 0.25).
+        turn_angle_deg: Turn [deg] of the discrete head's TURN_LEFT / TURN_RIGHT (VLN-CE: 15);
+            the expert waypoint's label is a turn when it lies more than half of it off the heading.
+        stop_mode: How the distance head decides to stop: "distance" (regress the normalised
+            distance to the goal, MSE; stop below stop_threshold), "classification" (BCE on the
+            expert's stop label; stop when p > stop_probability) or "weighted_classification"
+            (the same with pos_weight stop_pos_weight). The discrete head stops by its own STOP
+            action; the distance head then only reports.
+        distance_norm_m: Distance normalisation [m]: the target is clip(geodesic distance /
+            distance_norm_m, 0, 1), and predictions are reported as metres with it.
+        stop_threshold: Stop when the predicted normalised distance is below it (stop_mode
+            "distance"). 0.15 * 10 m = 1.5 m: half the 3 m success radius, so a prediction error
+            up to 1.5 m still stops inside it.
+        stop_probability: Stop when the predicted stop probability exceeds it (classification
+            modes).
+        stop_pos_weight: BCE weight of the rare positive (stop) label in
+            "weighted_classification".
+        distance_mlp: Hidden widths of the distance head's ReLU MLP from S_t to one logit.
+        distance_loss_weight: lambda in L = L_action + lambda * L_distance.
+    """
+
     # Observation (what a checkpoint expects from the simulator or robot).
     num_views: int = 12
     rgb_hw: tuple[int, int] = (128, 128)
     depth_hw: tuple[int, int] = (128, 128)
     max_depth: float = 10.0
 
-    # Frozen RGB encoder. EfficientNet-Lite0 was trained (TF reference) on inputs scaled by
-    # (x - 127) / 128; on a test photograph that scaling gives a more confident, same top-1
-    # ImageNet class than the usual ImageNet mean/std, so it is the default.
+    # Frozen RGB encoder.
     rgb_encoder: str = "efficientnet_lite0"
     rgb_input_size: int = 128
     rgb_normalisation: str = "efficientnet_lite"
     clip_model_name: str = "ViT-B-32"
     clip_weights: str | None = None
 
-    # Depth: "cnn" is a small CNN trained with the policy on depth resized to depth_input_size
-    # and divided by max_depth; "resnet50" is a frozen ResNet-50 loaded from depth_weights.
+    # Depth encoder.
     depth_encoder: str = "cnn"
     depth_input_size: int = 64
     depth_cnn_channels: tuple[int, ...] = (16, 32, 64, 128)
@@ -54,16 +152,10 @@ class DifNavConfig:
     history_form: str = "latest"
     sparse_stride: int = 4
     max_step_embedding: int = 100
-    # Not in the paper: add the episode's progress (decisions and path length so far) to the
-    # current trajectory token. The paper's state only sees the last history_len points, so its
-    # distance head must judge from the images alone how far along the instruction it is.
     episode_progress: bool = False
-    # Diagnosis only, not DifNav: the goal vector in the agent frame is added to the current
-    # trajectory token (a point-goal policy). It separates control from language grounding: a
-    # point-goal policy that fails points at the motion, the labels or the training, not language.
     privileged_goal: bool = False
 
-    # Action: next waypoint(s) (dx, dy) in the agent frame, metres.
+    # Action head.
     action_head: str = "diffusion"
     horizon: int = 1
     waypoint_spacing: float = 0.5
@@ -77,14 +169,10 @@ class DifNavConfig:
     num_samples: int = 8
     sample_selection: str = "medoid"
     regression_hidden: int = 256
-    # action_head "discrete": the CMA-style low-level baseline (STOP / FORWARD / TURN_LEFT /
-    # TURN_RIGHT, VLN-CE's step sizes) instead of a waypoint; its classifier uses regression_hidden.
     forward_step_m: float = 0.25
     turn_angle_deg: float = 15.0
 
-    # Distance / stop head. Target = clip(geodesic distance / distance_norm_m, 0, 1); stop when
-    # the predicted normalised distance < stop_threshold (0.15 * 10 m = 1.5 m: half the 3 m
-    # success radius, so a prediction error up to 1.5 m still stops inside it).
+    # Distance / stop head.
     stop_mode: str = "distance"
     distance_norm_m: float = 10.0
     stop_threshold: float = 0.15
@@ -92,8 +180,6 @@ class DifNavConfig:
     stop_pos_weight: float = 10.0
     distance_mlp: tuple[int, ...] = (64, 16)
     distance_loss_weight: float = 1e-4
-
-    extra: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.rgb_hw = tuple(int(x) for x in self.rgb_hw)
@@ -176,6 +262,14 @@ class DifNavConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "DifNavConfig":
+        """The config of to_dict's output. Unknown keys are an error, except the empty "extra"
+        of checkpoints and results written before that never-read field was removed."""
+        data = dict(data)
+        if LEGACY_EMPTY_KEY in data:
+            legacy = data.pop(LEGACY_EMPTY_KEY)
+            if legacy != {}:
+                raise ValueError(f"DifNavConfig key {LEGACY_EMPTY_KEY!r} was removed (it was never read); "
+                                 f"only an empty one is accepted from old files, got {legacy!r}")
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:

@@ -11,10 +11,8 @@ import torch.nn as nn
 import torch.nn.functional as F
 from diffusers import DDIMScheduler, DDPMScheduler
 
-from .config import DifNavConfig
+from .config import SAMPLE_SELECTIONS, DifNavConfig
 from .unet import ConditionalUnet1D
-
-SAMPLE_SELECTIONS = ("medoid", "first", "random")
 
 
 def make_scheduler(kind: str, num_train_timesteps: int):

@@ -1,10 +1,11 @@
 """`ros2 run difnav_policy dagger_expert`: DAgger's expert in the loop, and the episode recorder.
 
-Wiring (ARCHITECTURE.md): the navigator's outputs are remapped to /policy/waypoint_goal and
-/policy/stop. For every policy decision this node asks /oracle_waypoint for the expert label, lets
-difnav_policy.dagger.mixing choose (the expert with probability alpha), publishes the executed
-action on /waypoint_goal or /stop, and records the whole episode (observations, instruction,
-episode info, policy decision, expert label, executed action, result) as one rosbag2 bag.
+Wiring (README.md, "Training"): the navigator's outputs are remapped to /policy/waypoint_goal
+and /policy/stop. For every policy decision this node asks /oracle_waypoint for the expert label,
+lets difnav_policy.dagger.mixing choose (the expert with probability alpha), publishes the
+executed action on /waypoint_goal or /stop, and records the whole episode (observations,
+instruction, episode info, policy decision, expert label, executed action, result) as one
+rosbag2 bag.
 """
 
 import math

@@ -472,10 +472,6 @@ class NavigableFloor:
         """Label of the component with the most navigable cells (labels are sorted by size)."""
         return 0
 
-    def component_area(self, component: int) -> float:
-        """Navigable area of a component in square metres."""
-        return float(np.count_nonzero(self.labels == component)) * self.cell_size ** 2
-
     def sample_point(self, rng: np.random.Generator, component=None) -> np.ndarray:
         """A uniformly random navigable point (in ``component`` when given)."""
         if not isinstance(rng, np.random.Generator):

@@ -1,6 +1,6 @@
 """VLN-CE episode metrics: TL, NE, SR, OSR, SPL, nDTW, SDTW and collisions.
 
-Definitions follow VLN-CE (Krantz et al. 2020) as summarised in reference/facts.md:
+Definitions follow VLN-CE (Krantz et al. 2020):
 success is a final distance to the goal of at most 3 m, distances to the goal are geodesic when a
 distance function over the floor is given (Euclidean otherwise), path length is the sum of
 Euclidean steps, nDTW = exp(-DTW / (len(reference) * 3 m)).
