@@ -46,3 +46,28 @@ def test_summary_counts_routes_and_prints_intervals():
     assert summary["all"]["OSR_high"] == pytest.approx(100.0)
     table = markdown_table(summary)
     assert "| routes |" in table and "50.0 [19, 81]" in table
+
+
+def test_comparison_table_and_cli(tmp_path, capsys):
+    import json
+
+    from difnav_policy.evaluation.report import comparison_table, main, write_results
+
+    def rows(successes):
+        return [{"episode_id": str(i), "trajectory_id": str(i), "scene_category": category,
+                 "trajectory_length": 5.0, "navigation_error": 1.0, "oracle_success": 1.0,
+                 "success": float(i < successes), "spl": 0.5, "ndtw": 0.5, "sdtw": 0.2, "collisions": 1}
+                for category in ("open_area", "stairs") for i in range(4)]
+
+    for label, successes in (("bc", 1), ("round1", 3)):
+        write_results(tmp_path / label, rows(successes), summarise(rows(successes)))
+    table = comparison_table({"bc": summarise(rows(1)), "round1": summarise(rows(3))})
+    assert "| SR open_area | SR stairs |" in table
+    assert "| round1 | 8 | 4 | 75.0 [41, 93] |" in table
+    out = tmp_path / "rounds.md"
+    assert main([f"bc={tmp_path / 'bc'}", f"round1={tmp_path / 'round1'}", "--out", str(out)]) == 0
+    assert out.read_text().strip() == capsys.readouterr().out.strip()
+    for bad in (["nolabel"], [f"x={tmp_path / 'missing'}"]):
+        with pytest.raises(SystemExit):
+            main(bad)
+    assert json.loads((tmp_path / "bc" / "summary.json").read_text())["summary"]["all"]["SR"] == 25.0

@@ -82,6 +82,22 @@ def markdown_table(summary: dict[str, dict], title: str = "category") -> str:
     return "\n".join(lines)
 
 
+def comparison_table(summaries: dict[str, dict]) -> str:
+    """One row per evaluated run (label -> its summarise() output): the 'all' metrics with SR's
+    interval, then SR per category. For DAgger rounds, ablations and recipe levers side by side."""
+    categories = sorted({c for summary in summaries.values() for c in summary if c != "all"})
+    lines = ["| run | episodes | routes | SR [95 % CI] | OSR | SPL | Coll. | " +
+             " | ".join(f"SR {c}" for c in categories) + " |",
+             "|---|---:|---:|---:|---:|---:|---:|" + "---:|" * len(categories)]
+    for label, summary in summaries.items():
+        a = summary["all"]
+        per_category = [f"{summary[c]['SR']:.1f}" if c in summary else "-" for c in categories]
+        lines.append(f"| {label} | {a['episodes']} | {a.get('routes', '-')} | {a['SR']:.1f} "
+                     f"[{a['SR_low']:.0f}, {a['SR_high']:.0f}] | {a['OSR']:.1f} | {a['SPL']:.1f} | "
+                     f"{a['Coll.']:.2f} | " + " | ".join(per_category) + " |")
+    return "\n".join(lines)
+
+
 def write_results(out_dir: Path, rows: list[dict], summary: dict, extra: dict | None = None) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "episodes.json").write_text(json.dumps(rows, indent=2))
@@ -105,3 +121,34 @@ def plot_run(run, scene, out_png: Path) -> None:
                  samples=samples,
                  title=f"episode {run.episode_id} ({verdict}, SPL {run.result.get('spl', 0):.2f})\n"
                        f"{run.instruction[:110]}")
+
+
+def main(argv=None) -> int:
+    """`python -m difnav_policy.evaluation.report LABEL=DIR ...`: the comparison table of
+    evaluation output folders (each holding the summary.json that evaluate and in_process write)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m difnav_policy.evaluation.report", description=main.__doc__)
+    parser.add_argument("runs", nargs="+", metavar="LABEL=DIR")
+    parser.add_argument("--out", type=Path, default=None, help="also write the table to this markdown file")
+    args = parser.parse_args(argv)
+    summaries = {}
+    for spec in args.runs:
+        label, sep, folder = spec.partition("=")
+        if not sep or not label or not folder:
+            parser.exit(2, f"report: error: {spec!r} is not LABEL=DIR\n")
+        path = Path(folder) / "summary.json"
+        try:
+            summaries[label] = json.loads(path.read_text())["summary"]
+        except (OSError, ValueError, KeyError) as error:
+            parser.exit(2, f"report: error: {path}: no evaluation summary ({error})\n")
+    table = comparison_table(summaries)
+    print(table)
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(table + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
