@@ -11,7 +11,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", glob("config/*.json")),
+        (f"share/{PACKAGE}/config", glob("config/*.json") + glob("config/*.yaml")),
         (f"share/{PACKAGE}/config/ablations", glob("config/ablations/*.json")),
         (f"share/{PACKAGE}/checkpoints", glob("checkpoints/*.pt") + glob("checkpoints/*.json")
          + glob("checkpoints/*.md")),
