@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from .checkpoint import observation_spec
 from .history import HistoryBuffer, build_policy_batch
 from .model.policy import DifNavPolicy
 
@@ -94,6 +95,7 @@ class NavigatorAgent:
         if optimize:
             self.policy.optimize_for_inference(num_samples)
         self.config = policy.config
+        self.observation = observation_spec(self.config)  # what decide() expects of a panorama
         self.device = torch.device(device)
         self.num_samples = int(num_samples)
         self.generator = torch.Generator(device="cpu")

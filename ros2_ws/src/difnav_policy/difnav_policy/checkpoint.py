@@ -14,6 +14,8 @@ from typing import Any
 
 import torch
 
+from difnav_sim.observation import ObservationSpec
+
 from .model.config import DifNavConfig
 from .model.policy import DifNavPolicy
 
@@ -70,6 +72,20 @@ def _read_payload(path: Path) -> tuple[dict[str, Any], DifNavConfig]:
 def read_checkpoint_config(path) -> DifNavConfig:
     """The config of a checkpoint without building the policy (e.g. to set up a simulator)."""
     return _read_payload(Path(path))[1]
+
+
+def observation_spec(config: DifNavConfig) -> ObservationSpec:
+    """The observation a policy of this config expects (its checkpoint stores the config): its
+    num_views, its RGB resolution rgb_hw (the one evaluation renders at; the agent resizes other
+    resolutions, and depth to depth_hw) and its max_depth. The config has no field of view: the
+    spec's default, the simulator's 90 degrees, which evaluation and DAgger always render."""
+    return ObservationSpec(num_views=config.num_views, height=config.rgb_hw[0],
+                           width=config.rgb_hw[1], max_depth=config.max_depth)
+
+
+def read_checkpoint_observation(path) -> ObservationSpec:
+    """The ObservationSpec a checkpoint expects, without building the policy."""
+    return observation_spec(read_checkpoint_config(path))
 
 
 def load_checkpoint(path, map_location="cpu") -> tuple[DifNavPolicy, dict[str, Any]]:

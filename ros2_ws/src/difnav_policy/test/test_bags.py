@@ -129,8 +129,11 @@ def test_panorama_validation():
     msg = numpy_to_panorama(p.rgb, p.depth, p.headings, 1.57, 10.0)
     arrays = panorama_to_numpy(msg)
     np.testing.assert_array_equal(arrays.rgb, p.rgb)
+    # The bag reader decodes with the nodes' codec (difnav_sim.observation): bgr8 is accepted.
     msg.rgb[3].encoding = "bgr8"
-    with pytest.raises(ValueError, match="rgb view 3: encoding 'bgr8'"):
+    np.testing.assert_array_equal(panorama_to_numpy(msg).rgb[3], p.rgb[3][..., ::-1])
+    msg.rgb[3].encoding = "mono8"
+    with pytest.raises(ValueError, match="rgb view 3: encoding 'mono8'"):
         panorama_to_numpy(msg)
     msg = numpy_to_panorama(p.rgb, p.depth, p.headings, 1.57, 10.0)
     msg.depth[1].step = W * 3
@@ -138,7 +141,7 @@ def test_panorama_validation():
         panorama_to_numpy(msg)
     msg = numpy_to_panorama(p.rgb, p.depth, p.headings, 1.57, 10.0)
     msg.depth = msg.depth[:-1]
-    with pytest.raises(ValueError, match="12 headings, 12 rgb and 11 depth"):
+    with pytest.raises(ValueError, match="12 headings but 12 rgb and 11 depth"):
         panorama_to_numpy(msg)
     with pytest.raises(ValueError, match="depth shape"):
         numpy_to_panorama(p.rgb, p.depth[:, :-1], p.headings, 1.57, 10.0)

@@ -69,3 +69,19 @@ def test_incompatible_checkpoints(saved):
     _rewrite(path, lambda p: (p["config"].update(hidden_size=64), p["state_dict"].pop("action_min")))
     with pytest.raises(CheckpointError, match="missing .*action_min"):
         load_checkpoint(path)
+
+
+def test_the_observation_a_checkpoint_expects(saved):
+    from difnav_policy.checkpoint import observation_spec, read_checkpoint_observation
+    from difnav_sim.observation import DEFAULT_SPEC
+
+    policy, path = saved
+    spec = read_checkpoint_observation(path)
+    config = policy.config
+    assert spec == observation_spec(config)
+    assert (spec.num_views, spec.hw, spec.max_depth) == (config.num_views, config.rgb_hw,
+                                                         config.max_depth)
+    assert spec.hfov == DEFAULT_SPEC.hfov  # not in the config: the simulator's default
+    other = observation_spec(DifNavConfig(**{**TINY, "num_views": 6, "rgb_hw": (32, 48),
+                                             "max_depth": 5.0}))
+    assert (other.num_views, other.height, other.width, other.max_depth) == (6, 32, 48, 5.0)

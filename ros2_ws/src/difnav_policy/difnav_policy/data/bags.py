@@ -23,10 +23,8 @@ directory that `list_episode_bags` skips.
 from __future__ import annotations
 
 import logging
-import math
 import os
 from collections.abc import Iterable
-from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -36,6 +34,16 @@ from rosbags.rosbag2 import Reader, Writer
 from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Nodetype, Typestore
+
+# The observation codec's names stay importable from here (PanoramaArrays, yaw_from_quaternion).
+from difnav_sim.observation import (  # noqa: F401
+    PanoramaArrays,
+    decode_panorama,
+    encode_panorama,
+    pose_to_tuple,
+    quaternion_from_yaw,
+    yaw_from_quaternion,
+)
 
 from .records import DecisionRecord, EpisodeRecord
 
@@ -184,112 +192,39 @@ def point_to_numpy(point: Any) -> np.ndarray:
     return np.array([point.x, point.y, point.z], dtype=np.float64)
 
 
-def yaw_from_quaternion(q: Any) -> float:
-    """Yaw about +z of a quaternion message (x, y, z, w)."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-
-
 def pose_msg(pose: Iterable[float], store: Typestore | None = None) -> Any:
     """geometry_msgs/Pose of an (x, y, z, yaw) pose."""
     store = store or get_episode_typestore()
     x, y, z, yaw = (float(v) for v in pose)
-    orientation = store.types["geometry_msgs/msg/Quaternion"](
-        x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0)
-    )
+    qx, qy, qz, qw = quaternion_from_yaw(yaw)
+    orientation = store.types["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw)
     return store.types["geometry_msgs/msg/Pose"](position=point_msg((x, y, z), store),
                                                  orientation=orientation)
-
-
-def pose_to_tuple(pose: Any) -> tuple[float, float, float, float]:
-    """(x, y, z, yaw) of a geometry_msgs/Pose."""
-    p = pose.position
-    return (float(p.x), float(p.y), float(p.z), yaw_from_quaternion(pose.orientation))
 
 
 # ----------------------------------------------------------------------------------------------
 # Panorama <-> numpy
 
 
-@dataclass
-class PanoramaArrays:
-    rgb: np.ndarray  # [V, H, W, 3] uint8
-    depth: np.ndarray  # [V, H, W] float32
-    headings: np.ndarray  # [V] float32
-    hfov: float
-    max_depth: float
-    stamp_ns: int = 0
+# PanoramaArrays, the decoder and the encoder are difnav_sim.observation's, shared with the
+# simulator and the policy nodes: a bag holds exactly what the nodes publish and accept.
 
 
-def _image_to_numpy(image: Any, encoding: str, channels: int, dtype: np.dtype, what: str):
-    if image.encoding != encoding:
-        raise ValueError(f"{what}: encoding {image.encoding!r}, expected {encoding!r}")
-    itemsize = np.dtype(dtype).itemsize
-    row = image.width * channels * itemsize
-    if image.step != row:
-        raise ValueError(f"{what}: step {image.step} != width {image.width} x {channels * itemsize}")
-    data = np.asarray(image.data, dtype=np.uint8)
-    if data.size != image.step * image.height:
-        raise ValueError(f"{what}: {data.size} data bytes, expected step x height = "
-                         f"{image.step * image.height}")
-    order = ">" if image.is_bigendian and itemsize > 1 else "<"
-    array = data.view(np.dtype(dtype).newbyteorder(order)).astype(dtype, copy=False)
-    shape = (image.height, image.width, channels) if channels > 1 else (image.height, image.width)
-    return array.reshape(shape)
-
-
-def panorama_to_numpy(msg: Any) -> PanoramaArrays:
-    """Decode a difnav_msgs/Panorama (rgb8 and 32FC1 views); ValueError on any inconsistency."""
-    views = len(msg.headings)
-    if views == 0 or len(msg.rgb) != views or len(msg.depth) != views:
-        raise ValueError(f"panorama: {views} headings, {len(msg.rgb)} rgb and {len(msg.depth)} "
-                         "depth images; expected the same non-zero number")
-    rgb = [_image_to_numpy(im, "rgb8", 3, np.uint8, f"rgb view {i}") for i, im in enumerate(msg.rgb)]
-    depth = [_image_to_numpy(im, "32FC1", 1, np.float32, f"depth view {i}")
-             for i, im in enumerate(msg.depth)]
-    shape = rgb[0].shape[:2]
-    for i in range(views):
-        if rgb[i].shape[:2] != shape or depth[i].shape != shape:
-            raise ValueError(f"panorama view {i}: rgb {rgb[i].shape[:2]} / depth {depth[i].shape}, "
-                             f"expected {shape} like view 0")
-    return PanoramaArrays(
-        rgb=np.stack(rgb), depth=np.stack(depth),
-        headings=np.array(msg.headings, dtype=np.float32),
-        hfov=float(msg.hfov), max_depth=float(msg.max_depth), stamp_ns=stamp_to_ns(msg.header.stamp),
-    )
+def panorama_to_numpy(msg: Any, images: bool = True) -> PanoramaArrays:
+    """Decode a difnav_msgs/Panorama (rgb8/bgr8 and 32FC1/16UC1 views, see
+    difnav_sim.observation.decode_panorama); ValueError on any inconsistency."""
+    return decode_panorama(msg, images=images)
 
 
 def numpy_to_panorama(rgb: np.ndarray, depth: np.ndarray, headings: np.ndarray, hfov: float,
                       max_depth: float, stamp_ns: int = 0, frame_id: str = "base_link",
                       store: Typestore | None = None) -> Any:
-    """A difnav_msgs/Panorama of rgb [V,H,W,3] uint8 and depth [V,H,W] (metres) arrays."""
+    """A difnav_msgs/Panorama of rgb [V,H,W,3] uint8 and depth [V,H,W] (metres) arrays, encoded
+    as the simulator publishes it (rgb8, 32FC1)."""
     store = store or get_episode_typestore()
-    rgb = np.asarray(rgb)
-    depth = np.asarray(depth)
-    headings = np.asarray(headings, dtype=np.float32).reshape(-1)
-    if rgb.dtype != np.uint8 or rgb.ndim != 4 or rgb.shape[-1] != 3:
-        raise ValueError(f"rgb must be uint8 [V,H,W,3], got {rgb.dtype} {rgb.shape}")
-    if depth.shape != rgb.shape[:3]:
-        raise ValueError(f"depth shape {depth.shape} does not match rgb {rgb.shape[:3]}")
-    if headings.shape[0] != rgb.shape[0]:
-        raise ValueError(f"{headings.shape[0]} headings for {rgb.shape[0]} views")
-    views, height, width = rgb.shape[:3]
-    image_type = store.types["sensor_msgs/msg/Image"]
-    hdr = header(stamp_ns, frame_id, store)
-    rgb_msgs = [
-        image_type(header=hdr, height=height, width=width, encoding="rgb8", is_bigendian=0,
-                   step=width * 3, data=np.ascontiguousarray(rgb[v]).reshape(-1))
-        for v in range(views)
-    ]
-    depth_le = np.ascontiguousarray(depth, dtype="<f4")
-    depth_msgs = [
-        image_type(header=hdr, height=height, width=width, encoding="32FC1", is_bigendian=0,
-                   step=width * 4, data=depth_le[v].reshape(-1).view(np.uint8))
-        for v in range(views)
-    ]
-    return store.types["difnav_msgs/msg/Panorama"](
-        header=hdr, hfov=float(hfov), max_depth=float(max_depth), headings=headings,
-        rgb=rgb_msgs, depth=depth_msgs,
-    )
+    return encode_panorama(rgb, depth, headings, hfov, max_depth, header=header(stamp_ns, frame_id, store),
+                           make_panorama=store.types["difnav_msgs/msg/Panorama"],
+                           make_image=store.types["sensor_msgs/msg/Image"])
 
 
 # ----------------------------------------------------------------------------------------------
@@ -522,9 +457,7 @@ def read_episode_bag(path: str | os.PathLike, images: bool = True) -> EpisodeRec
                 continue
             if panorama is None:
                 try:
-                    panorama = panorama_to_numpy(panorama_raw[1]) if images else PanoramaArrays(
-                        None, None, np.array(panorama_raw[1].headings, dtype=np.float32),
-                        float(panorama_raw[1].hfov), float(panorama_raw[1].max_depth))
+                    panorama = panorama_to_numpy(panorama_raw[1], images=images)
                 except ValueError as err:
                     raise BagError(f"{path}: panorama at {panorama_raw[0]}: {err}") from err
             decisions.append(DecisionRecord(

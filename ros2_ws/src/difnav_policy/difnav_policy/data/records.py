@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from difnav_sim.observation import DEFAULT_SPEC
+
 
 @dataclass
 class DecisionRecord:
@@ -27,8 +29,8 @@ class DecisionRecord:
     policy_waypoint: np.ndarray  # [3]
     policy_stop: bool
     policy_predicted_distance: float
-    hfov: float = float(np.pi / 2)
-    max_depth: float = 10.0
+    hfov: float = DEFAULT_SPEC.hfov
+    max_depth: float = DEFAULT_SPEC.max_depth
     stamp_ns: int = 0  # log time of the decision in the bag
     panorama_stamp_ns: int = 0  # log time of the panorama paired with it
 

@@ -21,6 +21,7 @@ from difnav_policy.baselines.bounds import KINDS as BOUNDS
 from difnav_policy.evaluation import report
 from difnav_policy.evaluation.runner import EpisodeRunner
 from difnav_policy.evaluation.stack import Stack
+from difnav_sim.observation import ObservationSpec
 
 
 def dataset_split_file(dataset: Path, split: str) -> Path:
@@ -74,12 +75,19 @@ def select_episodes(dataset: Path, split: str, per_category: int | None, limit: 
 
 def checkpoint_observation(checkpoint: Path) -> dict:
     """The observation a checkpoint expects (views, resolution, depth range), read from its config."""
-    from difnav_policy.checkpoint import read_checkpoint_config
+    from difnav_policy.checkpoint import observation_spec, read_checkpoint_config
 
     config = read_checkpoint_config(checkpoint)
-    return {"num_views": config.num_views, "height": config.rgb_hw[0], "width": config.rgb_hw[1],
-            "max_depth": config.max_depth, "oracle_radius": config.waypoint_spacing,
+    return {**observation_fields(observation_spec(config)),
+            "oracle_radius": config.waypoint_spacing,
             "max_steps": LOW_LEVEL_MAX_STEPS if config.action_head == "discrete" else 0}
+
+
+def observation_fields(spec: ObservationSpec) -> dict:
+    """The spec's part of an observation dict (what simulator_params passes on; the simulator's
+    field of view stays its default, the spec's)."""
+    return {"num_views": spec.num_views, "height": spec.height, "width": spec.width,
+            "max_depth": spec.max_depth}
 
 
 # Decisions per episode of the discrete baseline (0.25 m / 15 degree actions) when --max-steps
@@ -98,7 +106,7 @@ def bound_observation(width: int | None = None, height: int | None = None) -> di
     height = BOUND_VIEW_SIZE if height is None else height
     if width < 1 or height < 1:
         raise ValueError(f"view size must be positive, got {width}x{height}")
-    return {"num_views": 12, "height": height, "width": width, "max_depth": 10.0,
+    return {**observation_fields(ObservationSpec(height=height, width=width)),
             "oracle_radius": 0.5, "max_steps": 0}
 
 

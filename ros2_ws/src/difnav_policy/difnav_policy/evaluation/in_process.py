@@ -159,6 +159,7 @@ def main(argv=None) -> int:
 
     from tqdm import tqdm
 
+    from difnav_sim.observation import ObservationSpec
     from difnav_sim.tasks.env import VLNCEEnv
 
     from ..agent import NavigatorAgent
@@ -192,11 +193,13 @@ def main(argv=None) -> int:
     checkpoint = args.checkpoint
     if checkpoint is None and args.command == "eval":
         checkpoint = default_checkpoint_path()
-    agent, size = None, args.width or 64
+    agent, spec = None, ObservationSpec(height=args.width or 64, width=args.width or 64)
     if checkpoint is not None:
         policy, _ = load_checkpoint(checkpoint)
         agent = NavigatorAgent(policy, num_samples=args.num_samples, seed=args.seed)
-        size = args.width or policy.config.rgb_hw[0]
+        # the checkpoint's observation, as the ROS evaluation renders it; --width: square views
+        spec = agent.observation if not args.width else agent.observation.replace(
+            height=args.width, width=args.width)
     alpha = args.alpha if args.alpha is not None else (0.0 if args.command == "eval" else 1.0)
     options = RolloutOptions(alpha=alpha, dart_noise_deg=args.dart_noise_deg, oracle_stop=args.oracle_stop,
                              never_stop=args.never_stop, record=args.command == "collect", seed=args.seed,
@@ -205,7 +208,9 @@ def main(argv=None) -> int:
     episodes = episodes[args.skip:]
     if args.episodes:
         episodes = episodes[:args.episodes]
-    env = VLNCEEnv(args.dataset, split=args.split, width=size, height=size, seed=args.seed)
+    env = VLNCEEnv(args.dataset, split=args.split, width=spec.width, height=spec.height,
+                   num_views=spec.num_views, hfov=spec.hfov, max_depth=spec.max_depth,
+                   seed=args.seed)
     rollout = InProcessRollout(env, agent, options)
     args.out.mkdir(parents=True, exist_ok=True)
     rows, runs = [], []

@@ -127,7 +127,7 @@ class NavigatorNode(Node):
         if stamp is None:
             return
         try:
-            rgb, depth, headings, _ = panorama_to_arrays(panorama)
+            rgb, depth, headings, _ = panorama_to_arrays(panorama, self.agent.observation)
             pose = pose_from_odometry(self.odometry)
             decision = self.agent.decide(rgb, depth, headings, pose)
         except (InvalidPanoramaError, InvalidObservationError, ValueError) as error:

@@ -1,25 +1,20 @@
-"""numpy/core objects -> ROS messages for the simulator node (duck-typed message classes)."""
+"""numpy/core objects -> rclpy messages for the simulator node (duck-typed message classes).
 
-import math
+The Panorama codec and the pose helpers live in difnav_sim.observation (one home for the
+observation contract); this module adapts rclpy's message classes to its factories.
+"""
+
+import array
 
 import numpy as np
 
-
-def quaternion_from_yaw(yaw: float):
-    return 0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)
-
-
-def yaw_from_quaternion(q) -> float:
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-
-
-def fill_pose(pose_msg, pose):
-    """pose = (x, y, z, yaw) -> geometry_msgs/Pose."""
-    x, y, z, yaw = (float(v) for v in pose)
-    pose_msg.position.x, pose_msg.position.y, pose_msg.position.z = x, y, z
-    (pose_msg.orientation.x, pose_msg.orientation.y, pose_msg.orientation.z,
-     pose_msg.orientation.w) = quaternion_from_yaw(yaw)
-    return pose_msg
+from difnav_sim.observation import (  # noqa: F401  (fill_pose, the yaw helpers: for the node)
+    encode_image,
+    encode_panorama,
+    fill_pose,
+    quaternion_from_yaw,
+    yaw_from_quaternion,
+)
 
 
 def point(point_cls, xyz):
@@ -27,26 +22,33 @@ def point(point_cls, xyz):
     return point_cls(x=x, y=y, z=z)
 
 
-def image(image_cls, array: np.ndarray, encoding: str, header):
-    msg = image_cls()
-    msg.header = header
-    msg.height, msg.width = int(array.shape[0]), int(array.shape[1])
-    msg.encoding = encoding
-    msg.is_bigendian = 0
-    array = np.ascontiguousarray(array)
-    msg.step = int(array.strides[0])
-    msg.data = array.tobytes()
-    return msg
+def image_factory(image_cls):
+    """make_image for the codec: an rclpy Image whose data is an array.array('B') (rclpy's own
+    storage of uint8[]; assigning it skips the per-byte check that bytes would get)."""
+    def make_image(data, **fields):
+        msg = image_cls(**fields)
+        buffer = array.array("B")
+        buffer.frombytes(np.ascontiguousarray(data, dtype=np.uint8))
+        msg.data = buffer
+        return msg
+    return make_image
+
+
+def panorama_factory(panorama_cls):
+    """make_panorama for the codec: rclpy's float32[] field takes the headings as floats."""
+    def make_panorama(headings, **fields):
+        return panorama_cls(headings=[float(h) for h in headings], **fields)
+    return make_panorama
+
+
+def image(image_cls, array_: np.ndarray, encoding: str, header):
+    """One view as an rclpy sensor_msgs/Image (see difnav_sim.observation.encode_image)."""
+    return encode_image(array_, encoding, header, image_factory(image_cls))
 
 
 def panorama(panorama_cls, image_cls, frame, header):
-    """PanoramaFrame (rgb [V,H,W,3] uint8, depth [V,H,W] float32, headings) -> Panorama."""
-    msg = panorama_cls()
-    msg.header = header
-    msg.hfov = float(frame.hfov)
-    msg.max_depth = float(frame.max_depth)
-    msg.headings = [float(h) for h in frame.headings]
-    msg.rgb = [image(image_cls, view, "rgb8", header) for view in frame.rgb]
-    msg.depth = [image(image_cls, view.astype(np.float32, copy=False), "32FC1", header)
-                 for view in frame.depth]
-    return msg
+    """PanoramaFrame (rgb [V,H,W,3] uint8, depth [V,H,W] float32, headings) -> Panorama
+    (rgb8 and 32FC1 views, every one with the panorama's header)."""
+    return encode_panorama(frame.rgb, frame.depth, frame.headings, frame.hfov, frame.max_depth,
+                           header=header, make_panorama=panorama_factory(panorama_cls),
+                           make_image=image_factory(image_cls))

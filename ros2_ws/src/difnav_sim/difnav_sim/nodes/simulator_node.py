@@ -9,7 +9,6 @@ turns it in place to the goal's orientation (discrete TURN actions).
 /start_episode and /oracle_waypoint. The environment itself is difnav_sim.tasks.env.VLNCEEnv.
 """
 
-import math
 import sys
 
 import rclpy
@@ -26,6 +25,7 @@ from difnav_msgs.srv import OracleWaypoint, StartEpisode
 from difnav_sim.nodes import messages
 from difnav_sim.nodes.qos import COMMAND_QOS, EPISODE_QOS, ODOM_QOS, PANORAMA_QOS
 from difnav_sim.nodes.signals import StopSignals
+from difnav_sim.observation import DEFAULT_SPEC, ObservationSpec
 from difnav_sim.tasks.env import EpisodeNotFoundError, InvalidGoalError, VLNCEEnv
 
 MAX_DECISIONS = 75
@@ -52,11 +52,14 @@ class SimulatorNode(Node):
         self.declare_parameter("up_axis", "auto", ParameterDescriptor(
             description="up axis of the scene mesh: auto, z or y", dynamic_typing=True))
         self.declare_parameter("scene_episodes", 20, describe("routes generated on the scene mesh"))
-        self.declare_parameter("width", 128, describe("width of each view [px]"))
-        self.declare_parameter("height", 128, describe("height of each view [px]"))
-        self.declare_parameter("num_views", 12, describe("views per panorama, evenly spaced"))
-        self.declare_parameter("hfov_deg", 90.0, describe("horizontal field of view per view [deg]"))
-        self.declare_parameter("max_depth", 10.0, describe("depth clip range [m]"))
+        default = DEFAULT_SPEC  # the observation (ObservationSpec) the parameters describe
+        self.declare_parameter("width", default.width, describe("width of each view [px]"))
+        self.declare_parameter("height", default.height, describe("height of each view [px]"))
+        self.declare_parameter("num_views", default.num_views, describe(
+            "views per panorama, evenly spaced"))
+        self.declare_parameter("hfov_deg", default.hfov_deg, describe(
+            "horizontal field of view per view [deg]"))
+        self.declare_parameter("max_depth", default.max_depth, describe("depth clip range [m]"))
         self.declare_parameter("render_workers", 1, describe(
             "renderer processes (embreex holds the GIL, so 2 halves a panorama's time on 2 cores)"))
         self.declare_parameter("max_steps", MAX_DECISIONS, describe(
@@ -75,6 +78,7 @@ class SimulatorNode(Node):
             "dataset", "scenes_dir", "split", "scene", "up_axis", "scene_episodes", "width", "height",
             "num_views", "hfov_deg", "max_depth", "render_workers", "max_steps", "max_step_length", "seed", "frame_id")}
         self.frame_id = p["frame_id"]
+        self.observation = ObservationSpec.from_simulator_parameters(p)  # ValueError if invalid
         dataset = p["dataset"]
         if not dataset and p["scene"]:
             from difnav_sim.tasks.dataset import SCENE_SPLIT, ensure_scene_dataset
@@ -90,8 +94,9 @@ class SimulatorNode(Node):
             dataset = str(ensure_default_dataset())
         self.env = VLNCEEnv(
             dataset, split=p["split"], scenes_dir=p["scenes_dir"] or None,
-            width=p["width"], height=p["height"], num_views=p["num_views"],
-            hfov=math.radians(p["hfov_deg"]), max_depth=p["max_depth"],
+            width=self.observation.width, height=self.observation.height,
+            num_views=self.observation.num_views, hfov=self.observation.hfov,
+            max_depth=self.observation.max_depth,
             max_steps=p["max_steps"] or MAX_DECISIONS, max_step_length=p["max_step_length"],
             seed=p["seed"], render_workers=p["render_workers"])
         self.get_logger().info(f"serving {len(self.env.episode_ids)} episodes of split "

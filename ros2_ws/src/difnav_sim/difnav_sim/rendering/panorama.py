@@ -19,6 +19,8 @@ import trimesh
 from embreex import rtcore_scene
 from embreex.mesh_construction import TriangleMesh
 
+from ..observation import DEFAULT_SPEC
+
 AMBIENT = 0.25  # share of the colour a surface shows when seen edge-on
 MISS_COLOUR = np.zeros(3, dtype=np.float32)
 
@@ -143,11 +145,11 @@ class PanoramaRenderer:
     def __init__(
         self,
         mesh: trimesh.Trimesh,
-        width: int = 128,
-        height: int = 128,
-        num_views: int = 12,
-        hfov: float = math.radians(90),
-        max_depth: float = 10.0,
+        width: int = DEFAULT_SPEC.width,
+        height: int = DEFAULT_SPEC.height,
+        num_views: int = DEFAULT_SPEC.num_views,
+        hfov: float = DEFAULT_SPEC.hfov,
+        max_depth: float = DEFAULT_SPEC.max_depth,
         camera_height: float = 1.25,
         workers: int = 1,
     ):

@@ -16,6 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..observation import DEFAULT_SPEC
 from .episode import Episode, R2RDataset, load_r2r
 from .metrics import EpisodeMetrics, compute_metrics
 
@@ -74,9 +75,10 @@ class VLNCEEnv:
     loaded lazily and cached (the max_cached_scenes most recently used).
     """
 
-    def __init__(self, dataset, split: str = "val_unseen", scenes_dir=None, width: int = 128,
-                 height: int = 128, num_views: int = 12, hfov: float = math.radians(90),
-                 max_depth: float = 10.0, max_steps: int | None = DEFAULT_MAX_STEPS,
+    def __init__(self, dataset, split: str = "val_unseen", scenes_dir=None,
+                 width: int = DEFAULT_SPEC.width, height: int = DEFAULT_SPEC.height,
+                 num_views: int = DEFAULT_SPEC.num_views, hfov: float = DEFAULT_SPEC.hfov,
+                 max_depth: float = DEFAULT_SPEC.max_depth, max_steps: int | None = DEFAULT_MAX_STEPS,
                  max_step_length: float = 0.75, seed: int = 0, max_cached_scenes: int = 4,
                  render_workers: int = 1):
         max_steps = DEFAULT_MAX_STEPS if max_steps is None else max_steps
