@@ -9,17 +9,22 @@
     pipeline  expert demonstrations -> BC -> DAgger rounds -> final fine-tune on the aggregate
 
 Round state lives in <out>/state.json: an interrupted run resumes where it stopped. Per-round
-metrics go to <out>/rounds.json, rounds.md and rounds.png.
+metrics go to <out>/rounds.json, rounds.md and rounds.png. The rounds' settings are one
+DaggerConfig; its fine-tuning settings are a TrainConfig, with `train`'s training flags but
+--epochs and --val-every (--seed also seeds the collection).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import random
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from tqdm import tqdm
 
@@ -29,7 +34,18 @@ from difnav_policy.evaluation.evaluate import (checkpoint_observation, evaluate,
                                                select_episodes, simulator_params)
 from difnav_policy.evaluation.stack import Stack, wait_for
 from difnav_policy.resources import default_checkpoint_path
+from difnav_policy.training.config import TrainConfig, add_train_arguments, train_config_from_args
 from difnav_policy.training.train import load_config
+
+# Fine-tuning settings of `dagger run/pipeline` (and of ablations' DAgger rounds): TrainConfig's
+# defaults, but a length, since a round is a short fine-tune from the previous checkpoint; the
+# pipeline's BC and final trainings take --bc-steps and --final-steps instead.
+ROUND_TRAIN_DEFAULTS = TrainConfig(steps=2000)
+# Its flags: every TrainConfig field but epochs (a round's length is in steps), val_every (rounds
+# have no held-out bags during training; they evaluate through the graph) and seed (declared by
+# the subcommands themselves: it seeds the collection and the episode order too).
+ROUND_TRAIN_FIELDS = tuple(f for f in TrainConfig.field_names()
+                           if f not in ("epochs", "val_every", "seed"))
 
 
 def collect(dataset: Path, split: str, episode_ids, bag_dir: Path, alpha: float,
@@ -112,57 +128,151 @@ class RoundState:
         tmp.replace(self.path)
 
 
-def train_round(bag_dirs, out: Path, init: Path | None, config: str, steps: int, seed: int,
-                device: str, num_threads: int | None = None, lr: float = 1e-4) -> Path:
+def train_round(bag_dirs, out: Path, init: Path | None, config, settings: TrainConfig) -> Path:
+    """One training of the protocol (BC, a round's fine-tune, the final one) on every bag under
+    bag_dirs: from init if given (config then ignored), else a fresh policy of config."""
     from difnav_policy.training.train import train
 
-    return Path(train(config=config, bag_dirs=[str(d) for d in bag_dirs], out=str(out),
-                      init=str(init) if init else None, steps=steps, seed=seed, device=device,
-                      num_threads=num_threads, lr=lr))
+    return Path(train(config, [str(d) for d in bag_dirs], str(out), settings,
+                      init=str(init) if init else None))
 
 
-def run_rounds(args) -> Path:
-    out = Path(args.out)
+@dataclass(frozen=True)
+class DaggerConfig:
+    """The settings of DAgger rounds (`dagger run`; also `dagger pipeline`'s rounds and the
+    ablations' DAgger variants).
+
+    Args:
+        init: The BC checkpoint round 1 rolls out and fine-tunes from; round r then starts from
+            round r-1's checkpoint.
+        out: Directory of the rounds: round_<r>/{bags, checkpoint.pt, eval, logs}, state.json
+            (resume), rounds.json, rounds.md, rounds.png.
+        dataset: Dataset directory. Default None: the procedural default dataset (made on first
+            use).
+        bags: Earlier bag directories (e.g. the expert demonstrations of BC) that every round's
+            fine-tune aggregates with the rounds' own bags. Default: none.
+        split: Dataset split whose episodes the rounds collect. Default "train".
+        rounds: Number of rounds (0: the init checkpoint, possibly evaluated). Default 5.
+        episodes: Episodes collected per round: the split's episodes shuffled once with seed,
+            taken in turn across rounds. Default 20.
+        alpha: Expert probability of round 1, in [0, 1] (the paper: 0.10). Default 0.10.
+        alpha_decay: Round r's expert probability is alpha * alpha_decay^(r-1); 1 (default): a
+            constant alpha, as the paper (VLN-CE decays it, 0.75).
+        eval_split: Held-out split evaluated after every round. Default "val_seen".
+        eval_per_category: Held-out episodes per scene category evaluated with the BC checkpoint
+            (round 0) and after every round, through the ROS graph; 0: no evaluation. Default 4.
+        seed: Seed of the episode order; round r collects and fine-tunes with seed + r, and
+            every evaluation uses seed. Default 0.
+        train: Fine-tuning settings of every round (steps per round, lr, device, ...). Its seed
+            is not used (see seed). Default ROUND_TRAIN_DEFAULTS: 2000 steps, TrainConfig's
+            defaults otherwise.
+    """
+
+    init: Path
+    out: Path
+    dataset: Path | None = None
+    bags: tuple[str, ...] = ()
+    split: str = "train"
+    rounds: int = 5
+    episodes: int = 20
+    alpha: float = 0.10
+    alpha_decay: float = 1.0
+    eval_split: str = "val_seen"
+    eval_per_category: int = 4
+    seed: int = 0
+    train: TrainConfig = ROUND_TRAIN_DEFAULTS
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "init", Path(self.init))
+        object.__setattr__(self, "out", Path(self.out))
+        if self.dataset is not None:
+            object.__setattr__(self, "dataset", Path(self.dataset))
+        object.__setattr__(self, "bags", tuple(str(b) for b in self.bags))
+
+    def validate(self) -> "DaggerConfig":
+        """Raises ValueError naming the first wrong setting; returns self."""
+        for name, minimum in (("rounds", 0), ("episodes", 1), ("eval_per_category", 0),
+                              ("seed", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+                raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+        if not 0.0 <= self.alpha <= 1.0:
+            raise ValueError(f"alpha must be within [0, 1], got {self.alpha}")
+        if self.alpha_decay < 0:
+            raise ValueError(f"alpha_decay must be >= 0, got {self.alpha_decay}")
+        last = alpha_for_round(self.alpha, max(self.rounds - 1, 0), self.alpha_decay)
+        if last > 1.0:
+            raise ValueError(f"alpha {self.alpha} x alpha_decay {self.alpha_decay}^"
+                             f"{self.rounds - 1} = {last:.3g} in round {self.rounds}: an expert "
+                             "probability above 1")
+        if not isinstance(self.train, TrainConfig):
+            raise ValueError(f"train must be a TrainConfig, got {type(self.train).__name__}")
+        self.train.validate()
+        return self
+
+    def round_train(self, round_index: int) -> TrainConfig:
+        """The fine-tuning settings of round round_index (1-based): train with seed + round."""
+        return self.train.replace(seed=self.seed + round_index)
+
+
+def rounds_config_from_args(args: argparse.Namespace, **changes: Any) -> DaggerConfig:
+    """The validated DaggerConfig of `dagger run/pipeline` arguments (those the namespace has;
+    `changes` for the others, e.g. pipeline's init and bags)."""
+    train = train_config_from_args(args, ROUND_TRAIN_DEFAULTS)
+    names = [f.name for f in dataclasses.fields(DaggerConfig) if f.name != "train"]
+    values = {name: getattr(args, name) for name in names if hasattr(args, name)}
+    return DaggerConfig(**{**values, "train": train, **changes}).validate()
+
+
+def run_rounds(config: DaggerConfig) -> Path:
+    """The DAgger rounds of config (validated here); returns the last round's checkpoint. An
+    interrupted run resumes from <out>/state.json: finished rounds are skipped."""
+    config.validate()
+    dataset = config.dataset
+    if dataset is None:
+        from difnav_sim.tasks.dataset import ensure_default_dataset
+        dataset = Path(ensure_default_dataset())
+    out = config.out
     out.mkdir(parents=True, exist_ok=True)
     state = RoundState(out / "state.json")
-    state.data.setdefault("init", str(args.init))
-    _, train_episodes = select_episodes(args.dataset, args.split, None, None)
+    state.data.setdefault("init", str(config.init))
+    _, train_episodes = select_episodes(dataset, config.split, None, None)
     order = [e.episode_id for e in train_episodes]
-    random.Random(args.seed).shuffle(order)
-    bag_dirs = [Path(d) for d in args.bags]
-    checkpoint = Path(args.init)
+    random.Random(config.seed).shuffle(order)
+    bag_dirs = [Path(d) for d in config.bags]
+    checkpoint = config.init
     done = {r["round"]: r for r in state.data["rounds"]}
-    if 0 not in done and args.eval_per_category:
-        summary = evaluate(checkpoint, args.dataset, args.eval_split, out / "round_0" / "eval",
-                           per_category=args.eval_per_category, plots=2, seed=args.seed)
+    if 0 not in done and config.eval_per_category:
+        summary = evaluate(checkpoint, dataset, config.eval_split, out / "round_0" / "eval",
+                           per_category=config.eval_per_category, plots=2, seed=config.seed)
         state.data["rounds"].append({"round": 0, "alpha": None, "checkpoint": str(checkpoint),
                                      "eval": summary["all"]})
         state.save()
-    for r in range(1, args.rounds + 1):
+    for r in range(1, config.rounds + 1):
         round_dir = out / f"round_{r}"
         bag_dirs.append(round_dir / "bags")
         if r in done:
             checkpoint = Path(done[r]["checkpoint"])
             continue
-        alpha = alpha_for_round(args.alpha, r - 1, args.alpha_decay)
-        start = ((r - 1) * args.episodes) % max(len(order), 1)
-        ids = [order[(start + i) % len(order)] for i in range(args.episodes)]
+        alpha = alpha_for_round(config.alpha, r - 1, config.alpha_decay)
+        start = ((r - 1) * config.episodes) % max(len(order), 1)
+        ids = [order[(start + i) % len(order)] for i in range(config.episodes)]
         if (round_dir / "bags").exists():  # an interrupted round: its bags are kept, redo the rest
             tqdm.write(f"round {r}: resuming, keeping {len(list((round_dir / 'bags').iterdir()))} bags")
-        runs, failures, wall = collect(args.dataset, args.split, ids, round_dir / "bags", alpha,
-                                       checkpoint, round_dir, seed=args.seed + r)
-        new_checkpoint = train_round(bag_dirs, round_dir / "checkpoint.pt", checkpoint,
-                                     args.config, args.steps, args.seed + r, args.device,
-                                     args.num_threads, args.lr)
+        runs, failures, wall = collect(dataset, config.split, ids, round_dir / "bags", alpha,
+                                       checkpoint, round_dir, seed=config.seed + r)
+        # From the previous checkpoint: its config is used, so none is passed.
+        new_checkpoint = train_round(bag_dirs, round_dir / "checkpoint.pt", checkpoint, None,
+                                     config.round_train(r))
         entry = {"round": r, "alpha": alpha, "checkpoint": str(new_checkpoint),
                  "episodes": len(runs), "failures": failures,
                  "episodes_per_hour": 3600.0 * len(runs) / wall if wall else 0.0,
                  "bag_mb_per_episode": bag_size_mb(round_dir / "bags") / max(len(runs), 1),
                  "train_rollout": report.summarise(report.episode_rows(runs))["all"] if runs else {}}
-        if args.eval_per_category:
-            entry["eval"] = evaluate(new_checkpoint, args.dataset, args.eval_split,
-                                     round_dir / "eval", per_category=args.eval_per_category,
-                                     plots=2, seed=args.seed)["all"]
+        if config.eval_per_category:
+            entry["eval"] = evaluate(new_checkpoint, dataset, config.eval_split,
+                                     round_dir / "eval", per_category=config.eval_per_category,
+                                     plots=2, seed=config.seed)["all"]
         state.data["rounds"].append(entry)
         state.save()
         checkpoint = new_checkpoint
@@ -233,15 +343,16 @@ def parse_args(argv):
         r.add_argument("--alpha", type=float, default=0.10, help="expert probability (paper: 0.10)")
         r.add_argument("--alpha-decay", type=float, default=1.0,
                        help="alpha of round r = alpha * decay^r (1: constant, as the paper)")
-        r.add_argument("--config", default="cpu")
-        r.add_argument("--steps", type=int, default=2000, help="fine-tuning steps per round")
-        r.add_argument("--device", default="cpu")
+        r.add_argument("--config", default="cpu",
+                       help="policy config of BC and of the demonstrations' observation (pipeline; "
+                            "`run` fine-tunes --init, whose config is kept)")
         r.add_argument("--eval-split", default="val_seen")
         r.add_argument("--eval-per-category", type=int, default=4,
                        help="held-out episodes per scene category evaluated after each round (0: none)")
-        r.add_argument("--num-threads", type=int, default=None,
-                       help="torch CPU threads for fine-tuning (1 is fastest on a busy machine)")
-        r.add_argument("--lr", type=float, default=1e-4, help="peak learning rate of every training")
+        add_train_arguments(r, ROUND_TRAIN_DEFAULTS, fields=ROUND_TRAIN_FIELDS, help_texts={
+            "steps": "fine-tuning steps per round (default %(default)s)",
+            "lr": "peak learning rate of every training (default %(default)s)",
+            "num_threads": "torch CPU threads for training (1 is fastest on a busy machine)"})
         if name == "run":
             r.add_argument("--init", type=Path, required=True, help="BC checkpoint")
             r.add_argument("--bags", nargs="*", default=[], help="earlier bags to aggregate")
@@ -249,7 +360,26 @@ def parse_args(argv):
             r.add_argument("--demo-episodes", type=int, default=200)
             r.add_argument("--bc-steps", type=int, default=6000)
             r.add_argument("--final-steps", type=int, default=3000)
-    return parser.parse_args(argv)
+    args = parser.parse_args(argv)
+    if args.command in ("run", "pipeline"):
+        try:
+            rounds_config_from_args(args, **pipeline_rounds(args))
+            for name in ("bc_steps", "final_steps"):
+                if getattr(args, name, 1) < 1:
+                    raise ValueError(f"argument --{name.replace('_', '-')}: must be >= 1, "
+                                     f"got {getattr(args, name)}")
+        except ValueError as error:
+            parser.error(str(error))
+    return args
+
+
+def pipeline_rounds(args: argparse.Namespace) -> dict[str, Any]:
+    """The DaggerConfig fields `dagger pipeline` sets itself: its rounds start from its BC model
+    (<out>/bc.pt), aggregate its demonstrations and live in <out>/dagger."""
+    if args.command != "pipeline":
+        return {}
+    return {"init": args.out / "bc.pt", "bags": (str(args.out / "bags" / "expert"),),
+            "out": args.out / "dagger"}
 
 
 def main(argv=None):
@@ -275,10 +405,11 @@ def main(argv=None):
               f"{bag_size_mb(args.out) / max(len(runs), 1):.1f} MB per bag")
         return 0 if runs else 1
     if args.command == "run":
-        final = run_rounds(args)
+        final = run_rounds(rounds_config_from_args(args))
         print(f"last round checkpoint: {final}; table: {args.out}/rounds.md")
         return 0
     # pipeline
+    rounds = rounds_config_from_args(args, **pipeline_rounds(args))
     out = args.out
     demos = out / "bags" / "expert"
     state = RoundState(out / "pipeline.json")
@@ -288,18 +419,16 @@ def main(argv=None):
                 out / "expert", seed=args.seed, observation=config_observation(load_config(args.config)))
         state.data["demos_done"] = True
         state.save()
-    bc = out / "bc.pt"
+    bc = rounds.init
     if not bc.exists():
-        train_round([demos], bc, None, args.config, args.bc_steps, args.seed, args.device,
-                    args.num_threads, args.lr)
-    args.init, args.bags = bc, [str(demos)]
-    args.out = out / "dagger"
-    last = run_rounds(args)
+        train_round([demos], bc, None, args.config, rounds.train.replace(steps=args.bc_steps))
+    last = run_rounds(rounds)
     final = out / "final.pt"
     if not final.exists():
-        round_bags = [demos] + [out / "dagger" / f"round_{r}" / "bags" for r in range(1, args.rounds + 1)]
-        train_round(round_bags, final, last, args.config, args.final_steps, args.seed, args.device,
-                    args.num_threads, args.lr)
+        round_bags = [demos] + [rounds.out / f"round_{r}" / "bags"
+                                for r in range(1, rounds.rounds + 1)]
+        train_round(round_bags, final, last, args.config,
+                    rounds.train.replace(steps=args.final_steps))
     summary = evaluate(final, args.dataset, args.eval_split, out / "final_eval",
                        per_category=args.eval_per_category, seed=args.seed)
     print(report.markdown_table(summary))

@@ -25,15 +25,16 @@ import hashlib
 import json
 import os
 import sys
-from argparse import Namespace
 from pathlib import Path
 
 from tqdm import tqdm
 
-from difnav_policy.dagger.rounds import collect, config_observation, run_rounds, train_round
+from difnav_policy.dagger.rounds import (DaggerConfig, collect, config_observation, run_rounds,
+                                         train_round)
 from difnav_policy.data.bags import list_episode_bags, read_episode_bag
 from difnav_policy.evaluation.evaluate import evaluate, select_episodes
 from difnav_policy.model.config import DifNavConfig
+from difnav_policy.training.config import TrainConfig, add_train_arguments, train_config_from_args
 from difnav_policy.training.train import load_config
 
 # The paper's results (R2R-CE val_seen). Its tables head the SPL column "SRL"; the text defines
@@ -68,6 +69,13 @@ FAMILIES = {
 TITLES = {"history": "History form", "spacing": "Waypoint spacing [m]", "stop": "Stop form",
           "head": "Action head", "dagger": "DAgger alpha"}
 TABLE_METRICS = ("SR", "SPL", "OSR", "NE", "nDTW")
+# Training settings of every variant (BC and the DAgger rounds' fine-tunes): TrainConfig's
+# defaults with a longer training than a DAgger round's. Only these fields are flags: a model's
+# directory is the digest of (config, demonstrations, steps, seed, lr), and other settings
+# would have to enter that digest to be varied without mixing models. --seed is the study's own
+# flag (it seeds the demonstrations and the evaluations too).
+ABLATION_TRAIN_DEFAULTS = TrainConfig(steps=6000)
+ABLATION_TRAIN_FIELDS = ("steps", "lr", "device", "num_threads")
 PAPER_METRICS = ("SR", "SPL")
 
 
@@ -112,6 +120,7 @@ class Study:
 
     def __init__(self, args):
         self.args = args
+        self.train = train_config_from_args(args, ABLATION_TRAIN_DEFAULTS)
         self.out = Path(args.out)
         self.base = load_config(args.base_config)
         self.dataset = Path(args.dataset)
@@ -150,7 +159,7 @@ class Study:
     # -- models --------------------------------------------------------------------------------
     def train_spec(self, config: DifNavConfig, demos: Path) -> dict:
         return {"config": config.to_dict(), "demos": demos.parent.name,
-                "steps": self.args.steps, "seed": self.args.seed, "lr": self.args.lr}
+                "steps": self.train.steps, "seed": self.train.seed, "lr": self.train.lr}
 
     def bc_model(self, config: DifNavConfig, demos: Path) -> Path:
         model_dir = self.out / "models" / digest(self.train_spec(config, demos))
@@ -158,8 +167,7 @@ class Study:
         if not checkpoint.exists():
             model_dir.mkdir(parents=True, exist_ok=True)
             (model_dir / "spec.json").write_text(json.dumps(self.train_spec(config, demos), indent=2))
-            train_round([demos], checkpoint, None, config, self.args.steps, self.args.seed,
-                        self.args.device, self.args.num_threads, self.args.lr)
+            train_round([demos], checkpoint, None, config, self.train)
         return checkpoint
 
     def dagger_model(self, config: DifNavConfig, demos: Path, alpha: float) -> Path:
@@ -169,17 +177,17 @@ class Study:
         spec = {**self.train_spec(config, demos), "alpha": alpha, "rounds": self.args.rounds,
                 "round_episodes": self.args.round_episodes, "round_steps": self.round_steps}
         out = self.out / "dagger" / f"alpha_{alpha:.2f}-{digest(spec)}"
-        args = Namespace(dataset=self.dataset, split="train", seed=self.args.seed, out=out,
-                         init=bc, bags=[str(demos)], rounds=self.args.rounds,
-                         episodes=self.args.round_episodes, alpha=alpha, alpha_decay=1.0,
-                         config=config, steps=self.round_steps, device=self.args.device,
-                         eval_split=self.args.eval_split, eval_per_category=0,
-                         num_threads=self.args.num_threads, lr=self.args.lr)
-        return run_rounds(args)
+        rounds = DaggerConfig(init=bc, out=out, dataset=self.dataset, bags=[str(demos)],
+                              split="train", rounds=self.args.rounds,
+                              episodes=self.args.round_episodes, alpha=alpha, alpha_decay=1.0,
+                              eval_split=self.args.eval_split, eval_per_category=0,
+                              seed=self.args.seed,
+                              train=self.train.replace(steps=self.round_steps))
+        return run_rounds(rounds)
 
     @property
     def round_steps(self) -> int:
-        return self.args.round_steps or self.args.steps
+        return self.args.round_steps or self.train.steps
 
     # -- evaluation ----------------------------------------------------------------------------
     def eval_spec(self) -> dict:
@@ -199,8 +207,8 @@ class Study:
 
     # -- one variant ---------------------------------------------------------------------------
     def variant_spec(self, family: str, variant: str, config: DifNavConfig) -> dict:
-        spec = {"config": config.to_dict(), "demo_episodes": self.demo_ids, "steps": self.args.steps,
-                "lr": self.args.lr, "eval": self.eval_spec()}
+        spec = {"config": config.to_dict(), "demo_episodes": self.demo_ids, "steps": self.train.steps,
+                "lr": self.train.lr, "eval": self.eval_spec()}
         if family == "dagger" and dagger_alpha(variant) is not None:
             spec["dagger"] = {"alpha": dagger_alpha(variant), "rounds": self.args.rounds,
                               "round_episodes": self.args.round_episodes,
@@ -322,8 +330,6 @@ def parse_args(argv):
                         help="directory of <family>-<variant>.json overrides")
     parser.add_argument("--demo-episodes", type=int, default=200,
                         help="expert demonstrations: the first N train episodes")
-    parser.add_argument("--steps", type=int, default=6000, help="training steps of every variant")
-    parser.add_argument("--lr", type=float, default=1e-4, help="peak learning rate of every training")
     parser.add_argument("--eval-split", default="val_seen")
     parser.add_argument("--eval-per-category", type=int, default=4,
                         help="evaluation episodes per scene category")
@@ -336,15 +342,20 @@ def parse_args(argv):
                              "default; demonstrations and DAgger rollouts always use the default)")
     parser.add_argument("--timeout", type=float, default=600.0, help="seconds per episode")
     parser.add_argument("--plots", type=int, default=2, help="top-down PNGs per evaluation")
-    parser.add_argument("--device", default=None, help="cpu | cuda (default cuda when available)")
-    parser.add_argument("--num-threads", type=int, default=None,
-                        help="torch CPU threads for training and for the simulator and navigator "
-                             "processes (1 is fastest on a busy machine)")
     parser.add_argument("--seed", type=int, default=0)
+    add_train_arguments(parser, ABLATION_TRAIN_DEFAULTS, fields=ABLATION_TRAIN_FIELDS, help_texts={
+        "steps": "training steps of every variant (default %(default)s)",
+        "lr": "peak learning rate of every training (default %(default)s)",
+        "num_threads": "torch CPU threads for training and for the simulator and navigator "
+                       "processes (1 is fastest on a busy machine)"})
     args = parser.parse_args(argv)
-    for name in ("demo_episodes", "steps", "eval_per_category", "rounds", "round_episodes"):
+    for name in ("demo_episodes", "eval_per_category", "rounds", "round_episodes"):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    try:
+        train_config_from_args(args, ABLATION_TRAIN_DEFAULTS)
+    except ValueError as error:
+        parser.error(str(error))
     return args
 
 

@@ -5,7 +5,8 @@ on disk per bag -> AdamW with a cosine schedule and warmup, an EMA of the traina
 (diffusers EMAModel, power 0.75 as NoMaD) -> checkpoint with the EMA weights. The checkpoint's
 `extra["train_state"]` keeps the raw weights, optimizer, scheduler, EMA and step for --resume.
 Runs under torchrun: with WORLD_SIZE > 1 every rank trains its DistributedSampler share and only
-rank 0 writes checkpoints and logs.
+rank 0 writes checkpoints and logs. The training settings (length, optimizer, device, ...) are one
+TrainConfig (training.config), whose flags the `dagger` and `ablations` commands share.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from ..data.records import EpisodeRecord
 from ..data.samples import TrainingSample, build_samples
 from ..model.config import DifNavConfig
 from ..model.policy import DifNavPolicy
+from .config import TrainConfig, add_train_arguments, train_config_from_args
 
 log = logging.getLogger(__name__)
 
@@ -129,34 +131,32 @@ def _to_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str
 
 
 def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[str | os.PathLike],
-          out: str | os.PathLike, *, init: str | os.PathLike | None = None, resume: bool = False,
-          epochs: int | None = None, steps: int | None = None, batch_size: int = 32,
-          lr: float = 1e-4, weight_decay: float = 1e-6, warmup_steps: int | None = None,
-          device: str | None = None, seed: int = 0, cache_dir: str | os.PathLike | None = None,
-          checkpoint_every: int = 1000, log_every: int = 10, spacing: float | None = None,
-          num_workers: int = 0, progress: bool = True, log_path: str | os.PathLike | None = None,
-          num_threads: int | None = None, distance_loss_weight: float | None = None,
-          val_bags: Sequence[str | os.PathLike] | None = None, val_every: int = 250) -> Path:
+          out: str | os.PathLike, train_config: TrainConfig | None = None, *,
+          init: str | os.PathLike | None = None, resume: bool = False,
+          val_bags: Sequence[str | os.PathLike] | None = None,
+          log_path: str | os.PathLike | None = None, **overrides) -> Path:
     """Train and write the EMA checkpoint to `out`; returns `out`.
 
     config: preset/JSON/config for a fresh policy (ignored with init or resume: the checkpoint's
     config is used). init: fine-tune from this checkpoint, keeping its action stats. resume:
     continue from `out` (weights, optimizer, scheduler, EMA, step) to the requested total
-    epochs/steps. Exactly one of epochs or steps. num_threads: torch CPU threads (1 is much
-    faster than several on a machine whose cores are busy with other work).
-    val_bags: held-out bags measured every val_every steps with the EMA weights (loss, waypoint
-    angle, distance error; see training.validation); the curves go to `<out stem>.curves.png`.
+    epochs/steps. val_bags: held-out bags measured every val_every steps with the EMA weights
+    (loss, waypoint angle, distance error; see training.validation); the curves go to
+    `<out stem>.curves.png`. log_path: the JSON training log (default `<out stem>.log.json`).
+    train_config: how to train (TrainConfig: exactly one of epochs or steps, batch size, lr,
+    device, ...; default TrainConfig()); keyword `overrides` are TrainConfig fields that replace
+    its values, e.g. train(cfg, bags, out, steps=100, lr=1e-3). Raises ValueError for invalid
+    settings (TrainConfig.validate), TypeError for a keyword that is no TrainConfig field.
     """
     from diffusers.optimization import get_cosine_schedule_with_warmup
     from diffusers.training_utils import EMAModel
     from tqdm import tqdm
 
-    if (epochs is None) == (steps is None):
-        raise ValueError("give exactly one of epochs or steps")
-    if (epochs is not None and epochs < 1) or (steps is not None and steps < 1):
-        raise ValueError(f"epochs/steps must be >= 1, got {epochs}/{steps}")
-    if batch_size < 1:
-        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+    settings = (train_config if train_config is not None else TrainConfig()).replace(**overrides)
+    settings.validate()
+    epochs, steps, batch_size = settings.epochs, settings.steps, settings.batch_size
+    seed, cache_dir, spacing = settings.seed, settings.cache_dir, settings.spacing
+    num_workers, device = settings.num_workers, settings.device
     out = Path(out)
     log_path = Path(log_path) if log_path else out.with_name(out.stem + ".log.json")
     world, rank, local_rank = _distributed()
@@ -167,8 +167,8 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
     dev = torch.device(device)
     if dev.type == "cuda":
         torch.cuda.set_device(dev)
-    if num_threads is not None:
-        torch.set_num_threads(int(num_threads))
+    if settings.num_threads is not None:
+        torch.set_num_threads(int(settings.num_threads))
     torch.manual_seed(seed + rank)
     np.random.seed(seed + rank)
 
@@ -183,9 +183,10 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
         policy, _ = load_checkpoint(init)
     else:
         policy = DifNavPolicy(load_config(config if config is not None else "cpu"))
-    if distance_loss_weight is not None:
+    if settings.distance_loss_weight is not None:
         # A loss weight, not architecture: fine-tuning may change it (and the checkpoint records it).
-        policy.config = replace(policy.config, distance_loss_weight=float(distance_loss_weight))
+        policy.config = replace(policy.config,
+                                distance_loss_weight=float(settings.distance_loss_weight))
     policy.to(dev)
 
     # Rank 0 fills the feature cache first; the others then read it instead of re-encoding.
@@ -233,11 +234,12 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
 
     steps_per_epoch = max(1, len(loader))
     total_steps = steps if steps is not None else epochs * steps_per_epoch
+    warmup_steps = settings.warmup_steps
     if warmup_steps is None:
         warmup_steps = min(500, total_steps // 10)
 
     trainable = [p for p in policy.parameters() if p.requires_grad]
-    optimizer = torch.optim.AdamW(trainable, lr=lr, weight_decay=weight_decay)
+    optimizer = torch.optim.AdamW(trainable, lr=settings.lr, weight_decay=settings.weight_decay)
     scheduler = get_cosine_schedule_with_warmup(optimizer, warmup_steps, total_steps)
     ema = EMAModel(trainable, power=EMA_POWER, use_ema_warmup=True)
     step = 0
@@ -296,7 +298,7 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
 
     start_step = step
     policy.train()
-    bar = tqdm(total=total_steps, initial=step, disable=not progress or rank != 0,
+    bar = tqdm(total=total_steps, initial=step, disable=not settings.progress or rank != 0,
                desc="train", dynamic_ncols=True)
     t0 = time.perf_counter()
     seen = 0
@@ -315,15 +317,16 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
             ema.step(trainable)
             step += 1
             seen += batch["action"].shape[0] * world
-            if step % log_every == 0 or step == total_steps or step == start_step + 1:
+            if step % settings.log_every == 0 or step == total_steps or step == start_step + 1:
                 entry = {"step": step, "epoch": epoch, "lr": scheduler.get_last_lr()[0]}
                 entry.update({k: float(v.detach()) for k, v in losses.items()})
                 history.append(entry)
                 bar.set_postfix(loss=f"{entry['loss']:.4f}")
             bar.update(1)
-            if val_every and step % val_every == 0 and step < total_steps:
+            if settings.val_every and step % settings.val_every == 0 and step < total_steps:
                 validate()
-            if checkpoint_every and step % checkpoint_every == 0 and step < total_steps:
+            every = settings.checkpoint_every
+            if every and step % every == 0 and step < total_steps:
                 checkpoint()
         epoch += 1
     elapsed = time.perf_counter() - t0 - val_seconds[0]
@@ -336,7 +339,8 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
             "out": str(out), "config": policy.config.to_dict(), "bags": [str(b) for b in data.bags],
             "num_samples": len(dataset), "batch_size": batch_size, "world_size": world,
             "device": str(dev), "steps": step, "steps_this_run": step - start_step,
-            "samples_per_s": throughput, "seconds": elapsed, "losses": history,
+            "samples_per_s": throughput, "seconds": elapsed, "train_config": settings.to_dict(),
+            "losses": history,
         }
         tmp = log_path.with_name(log_path.name + ".tmp")
         tmp.write_text(json.dumps(summary, indent=1))
@@ -353,51 +357,34 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    """The run's inputs and outputs here; the training settings are TrainConfig's flags
+    (training.config.add_train_arguments), with TrainConfig's defaults and --epochs | --steps
+    required."""
     p = argparse.ArgumentParser(prog="train", description=__doc__.split("\n\n")[0])
     p.add_argument("--bags", nargs="+", required=True, help="bag directories (searched recursively)")
     p.add_argument("--out", required=True, help="checkpoint to write (.pt)")
     p.add_argument("--config", default=None, help="cpu | paper | path.json (default cpu)")
     p.add_argument("--init", default=None, help="checkpoint to fine-tune (keeps its action stats)")
     p.add_argument("--resume", action="store_true", help="continue from --out")
-    g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--epochs", type=int)
-    g.add_argument("--steps", type=int)
-    p.add_argument("--batch-size", type=int, default=32)
-    p.add_argument("--lr", type=float, default=1e-4)
-    p.add_argument("--weight-decay", type=float, default=1e-6)
-    p.add_argument("--warmup-steps", type=int, default=None, help="default min(500, 10%% of steps)")
-    p.add_argument("--device", default=None, help="cpu | cuda (default cuda when available)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--cache-dir", default=None,
-                   help="frozen feature cache (default $DIFNAV_FEATURE_CACHE or ~/.cache/difnav/features)")
-    p.add_argument("--checkpoint-every", type=int, default=1000)
-    p.add_argument("--spacing", type=float, default=None,
-                   help="rescale expert offsets to this length [m] (default: as recorded)")
-    p.add_argument("--num-workers", type=int, default=0, help="DataLoader worker processes")
-    p.add_argument("--num-threads", type=int, default=None, help="torch CPU threads")
-    p.add_argument("--distance-loss-weight", type=float, default=None,
-                   help="lambda of L = L_diffusion + lambda L_dist (default: the config's, the "
-                        "paper's 1e-4); also when fine-tuning with --init")
     p.add_argument("--val-bags", nargs="+", default=None,
                    help="held-out bag directories (e.g. val_seen expert demonstrations) measured "
                         "during training; learning curves in <out stem>.curves.png")
-    p.add_argument("--val-every", type=int, default=250, help="steps between held-out measurements")
-    p.add_argument("--no-progress", action="store_true")
-    return p.parse_args(argv)
+    add_train_arguments(p, TrainConfig())
+    args = p.parse_args(argv)
+    try:
+        args.train_config = train_config_from_args(args)
+    except ValueError as error:
+        p.error(str(error))
+    return args
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     args = parse_args(argv)
-    if args.config is not None and (args.init or args.resume):
+    if args.config is not None and (args.init or (args.resume and Path(args.out).exists())):
         log.warning("--config is ignored with --init/--resume: the checkpoint's config is used")
-    train(args.config, args.bags, args.out, init=args.init, resume=args.resume,
-          epochs=args.epochs, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
-          weight_decay=args.weight_decay, warmup_steps=args.warmup_steps, device=args.device,
-          seed=args.seed, cache_dir=args.cache_dir, checkpoint_every=args.checkpoint_every,
-          spacing=args.spacing, num_workers=args.num_workers, progress=not args.no_progress,
-          num_threads=args.num_threads, distance_loss_weight=args.distance_loss_weight,
-          val_bags=args.val_bags, val_every=args.val_every)
+    train(args.config, args.bags, args.out, args.train_config, init=args.init, resume=args.resume,
+          val_bags=args.val_bags)
     return 0
 
 
