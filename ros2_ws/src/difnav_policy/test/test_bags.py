@@ -12,6 +12,9 @@ import pytest
 
 from difnav_policy.data.bags import (
     COMPLETE_TOPIC,
+    COMPRESSION_KEY,
+    DEFAULT_COMPRESSION,
+    DEFAULT_ZSTD_LEVEL,
     BagError,
     EpisodeBagWriter,
     default_message,
@@ -62,10 +65,11 @@ def make_record(seed=0, decisions=3):
     )
 
 
+@pytest.mark.parametrize("compression", ["zstd", "none"])
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
-def test_round_trip(tmp_path, storage):
+def test_round_trip(tmp_path, storage, compression):
     record = make_record()
-    bag = write_episode_record(tmp_path / "ep", record, storage=storage)
+    bag = write_episode_record(tmp_path / "ep", record, storage=storage, compression=compression)
     assert not (tmp_path / "ep.partial").exists()
     back = read_episode_bag(bag)
     assert back.complete
@@ -95,6 +99,157 @@ def test_round_trip(tmp_path, storage):
     without = read_episode_bag(bag, images=False)
     assert without.decisions[0].rgb is None
     np.testing.assert_array_equal(without.decisions[0].headings, record.decisions[0].headings)
+
+
+def _chunk_compressions(bag):
+    """The compression of every chunk of a bag's mcap file, as the mcap library reads it."""
+    from mcap.reader import make_reader
+
+    (mcap_file,) = Path(bag).glob("*.mcap")
+    with mcap_file.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    return {chunk.compression for chunk in summary.chunk_indexes}
+
+
+def _metadata(bag):
+    import yaml
+
+    return yaml.safe_load((Path(bag) / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+
+
+def make_smooth_record(seed=0, decisions=4, size=32):
+    """A record whose images compress like renderings (gradients, flat regions), with NaN and
+    +-inf depth pixels."""
+    record = make_record(seed, decisions)
+    yy, xx = np.mgrid[0:size, 0:size]
+    for i, d in enumerate(record.decisions):
+        d.rgb = np.stack([np.stack([(xx * 4 + v + i) % 256, (yy * 3) % 256, np.full_like(xx, 40 * v)], -1)
+                          for v in range(VIEWS)]).astype(np.uint8)
+        depth = np.stack([0.5 + (yy + v) * 0.1237 + 0.001 * i for v in range(VIEWS)]).astype(np.float32)
+        depth[0, 0, 0], depth[1, 2, 3], depth[2, 4, 5] = np.nan, np.inf, -np.inf
+        d.depth = depth
+    return record
+
+
+def test_new_bags_are_zstd_chunk_compressed_by_default(tmp_path):
+    assert DEFAULT_COMPRESSION == "zstd"
+    assert EpisodeBagWriter(tmp_path / "x").compression == "zstd"
+    record = make_smooth_record()
+    bag = write_episode_record(tmp_path / "new", record)
+    old = write_episode_record(tmp_path / "old", record, compression="none")
+    assert _chunk_compressions(bag) == {"zstd"} and _chunk_compressions(old) == {""}
+    meta = _metadata(bag)
+    # Storage-side compression: rosbag2's own compression fields stay empty, as rosbag2 writes it.
+    assert meta["compression_mode"] == "" and meta["compression_format"] == ""
+    assert meta["custom_data"][COMPRESSION_KEY] == f"zstd level {DEFAULT_ZSTD_LEVEL} mcap chunks"
+    assert _metadata(old)["custom_data"][COMPRESSION_KEY] == "none"
+    size = lambda b: sum(f.stat().st_size for f in b.rglob("*") if f.is_file())  # noqa: E731
+    assert size(bag) * 2 < size(old)
+    # The node's way: a writer opened with only a path (and storage) compresses too.
+    with EpisodeBagWriter(tmp_path / "node", storage="mcap") as writer:
+        writer.write("/episode", "difnav_msgs/msg/EpisodeInfo",
+                     default_message("difnav_msgs/msg/EpisodeInfo", episode_id="n"), 1)
+    assert _chunk_compressions(tmp_path / "node") == {"zstd"}
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_compressed_bag_round_trips_exactly_with_nan_and_inf(tmp_path, storage):
+    record = make_smooth_record()
+    back = read_episode_bag(write_episode_record(tmp_path / "ep", record, storage=storage))
+    assert back.complete and len(back.decisions) == len(record.decisions)
+    for a, b in zip(back.decisions, record.decisions):
+        np.testing.assert_array_equal(a.rgb, b.rgb)
+        assert a.depth.dtype == np.float32
+        np.testing.assert_array_equal(a.depth, b.depth)  # bit-exact, NaN where NaN
+        assert np.isnan(a.depth[0, 0, 0]) and a.depth[1, 2, 3] == np.inf and a.depth[2, 4, 5] == -np.inf
+    if storage == "sqlite3":
+        meta = _metadata(tmp_path / "ep")
+        assert meta["compression_mode"] == "message" and meta["compression_format"] == "zstd"
+
+
+def test_old_uncompressed_bags_still_read(tmp_path):
+    """A bag as the writer of before made it (rosbags' Writer, no compression), mcap and sqlite3,
+    is read and listed next to new compressed ones."""
+    from rosbags.rosbag2 import Writer
+    from rosbags.rosbag2.enums import StoragePlugin
+
+    store = get_episode_typestore()
+    record = make_smooth_record(decisions=2)
+    for storage, plugin in (("mcap", StoragePlugin.MCAP), ("sqlite3", StoragePlugin.SQLITE3)):
+        path = tmp_path / f"old_{storage}"
+        with Writer(path, version=9, storage_plugin=plugin) as writer:
+            conns = {}
+            info = default_message("difnav_msgs/msg/EpisodeInfo", store, episode_id=f"old_{storage}")
+            for topic, msgtype, msg, t in [
+                ("/episode", "difnav_msgs/msg/EpisodeInfo", info, 1),
+                *[("/panorama", "difnav_msgs/msg/Panorama",
+                   numpy_to_panorama(d.rgb, d.depth, d.headings, d.hfov, d.max_depth, 10 + 10 * i),
+                   10 + 10 * i) for i, d in enumerate(record.decisions)],
+                *[("/dagger/decision", "difnav_msgs/msg/DaggerDecision",
+                   default_message("difnav_msgs/msg/DaggerDecision", store, step=i, label_valid=True),
+                   15 + 10 * i) for i in range(2)],
+                (COMPLETE_TOPIC, "std_msgs/msg/Empty", default_message("std_msgs/msg/Empty", store), 40),
+            ]:
+                if topic not in conns:
+                    conns[topic] = writer.add_connection(topic, msgtype, typestore=store)
+                writer.write(conns[topic], t, store.serialize_cdr(msg, msgtype))
+        if storage == "mcap":
+            assert _chunk_compressions(path) == {""}
+        back = read_episode_bag(path)
+        assert back.episode_id == f"old_{storage}" and back.complete and len(back.decisions) == 2
+        for a, b in zip(back.decisions, record.decisions):
+            np.testing.assert_array_equal(a.rgb, b.rgb)
+            np.testing.assert_array_equal(a.depth, b.depth)
+    write_episode_record(tmp_path / "new", record)
+    assert list_episode_bags([tmp_path]) == [tmp_path / "new", tmp_path / "old_mcap",
+                                             tmp_path / "old_sqlite3"]
+
+
+def test_compression_level_and_options(tmp_path):
+    record = make_smooth_record(size=48)
+    fast = write_episode_record(tmp_path / "fast", record, compression_level=1)
+    small = write_episode_record(tmp_path / "small", record, compression_level=19)
+    size = lambda b: sum(f.stat().st_size for f in b.rglob("*.mcap"))  # noqa: E731
+    assert size(small) < size(fast)
+    assert _metadata(small)["custom_data"][COMPRESSION_KEY] == "zstd level 19 mcap chunks"
+    for bag in (fast, small):
+        np.testing.assert_array_equal(read_episode_bag(bag).decisions[3].rgb, record.decisions[3].rgb)
+    with pytest.raises(ValueError, match="compression 'lz4'"):
+        EpisodeBagWriter(tmp_path / "x", compression="lz4")
+    for level in (0, 23, 3.0, True):
+        with pytest.raises(ValueError, match="compression_level"):
+            EpisodeBagWriter(tmp_path / "x", compression_level=level)
+    assert not (tmp_path / "x").exists() and not (tmp_path / "x.partial").exists()
+
+
+def test_16uc1_depth_is_opt_in_within_half_a_millimetre(tmp_path):
+    record = make_smooth_record()
+    for d in record.decisions:
+        d.depth = np.nan_to_num(d.depth, nan=10.0, posinf=10.0, neginf=0.0)
+    bag = write_episode_record(tmp_path / "mm", record, depth_encoding="16UC1")
+    back = read_episode_bag(bag)
+    for a, b in zip(back.decisions, record.decisions):
+        np.testing.assert_array_equal(a.rgb, b.rgb)
+        assert a.depth.dtype == np.float32
+        assert np.max(np.abs(a.depth.astype(np.float64) - b.depth)) <= 0.0005 + 1e-6
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    with next(bag.glob("*.mcap")).open("rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        pano = next(m for _, c, _, m in reader.iter_decoded_messages(topics=["/panorama"]))
+    assert pano.depth[0].encoding == "16UC1" and pano.depth[0].step == 2 * 32
+    # NaN/inf (or depth beyond 65.535 m) cannot be held: refused before a bag is opened.
+    with pytest.raises(ValueError, match="NaN or inf"):
+        write_episode_record(tmp_path / "bad", make_smooth_record(), depth_encoding="16UC1")
+    far = make_smooth_record()
+    for d in far.decisions:
+        d.depth = np.full_like(d.depth, 70.0)
+    with pytest.raises(ValueError, match="65.535"):
+        write_episode_record(tmp_path / "far", far, depth_encoding="16UC1")
+    with pytest.raises(ValueError, match="depth_encoding"):
+        write_episode_record(tmp_path / "f16", record, depth_encoding="32FC2")
+    assert not any(p.name.startswith(("bad", "far", "f16")) for p in tmp_path.iterdir())
 
 
 def test_decision_pairs_with_latest_panorama_before_it(tmp_path):
@@ -154,7 +309,8 @@ def test_mcap_decodes_with_mcap_ros2_reader(tmp_path):
     from mcap_ros2.decoder import DecoderFactory
 
     record = make_record(decisions=2)
-    bag = write_episode_record(tmp_path / "ep", record)
+    bag = write_episode_record(tmp_path / "ep", record)  # zstd chunks, the default
+    assert _chunk_compressions(bag) == {"zstd"}
     (mcap_file,) = bag.glob("*.mcap")
     seen = {}
     with mcap_file.open("rb") as stream:

@@ -18,20 +18,45 @@ demonstrations are bags recorded with alpha = 1) and training. Topics of an epis
 A writer works in `<path>.partial/` and renames the finished bag to `<path>` only after it closed
 it and wrote the /bag_complete marker, so a bag whose process was killed is left as a `.partial`
 directory that `list_episode_bags` skips.
+
+Compression (new bags are compressed by default; `compression="none"` writes them as before):
+
+- mcap (the default storage): zstd *chunk* compression, level DEFAULT_ZSTD_LEVEL. This is the
+  mcap format's own compression (each ~1 MiB chunk of records is compressed; the summary,
+  schemas and message indexes stay plain), so every mcap reader decodes it transparently:
+  rosbags' Reader (read_episode_bag), the mcap tools and libraries, and `ros2 bag` through the
+  rosbag2 mcap storage plugin (it is what `ros2 bag record -s mcap
+  --storage-preset-profile zstd_*` writes). metadata.yaml then names no rosbag2 compression
+  (compression_mode ''), as rosbag2 itself writes it for storage-side compression.
+- sqlite3: rosbag2 per-message zstd compression (compression_mode 'message', format 'zstd'),
+  which rosbags' Reader and `ros2 bag` (rosbag2_compression) decompress; its level is rosbags'
+  fixed zstd default (3).
+
+Why chunk compression and not a smaller depth encoding: the simulator's renderings compress
+very well, losslessly. Expert episodes of in_process collect (12 views, `python -m
+difnav_policy.bench_bags`): 1.38 MB per decision uncompressed at 128 px -> 0.074 MB at zstd
+level 9 (19x; 14x at level 3), 0.35 -> 0.028 MB at 64 px (13x; 11x at level 3), for about
+9 ms (128 px; 3 ms at 64 px) more per decision to write and under 1 ms more to read. 16UC1
+millimetre depth would take another 15-18% off, but it quantises depth and loses NaN/inf (the
+codec writes them as 0 mm, which training would read as 0 m instead of max_depth), and the ROS
+recorder stores the simulator's 32FC1 bytes as they are. So bags stay 32FC1, bit-exact; write_episode_record has 16UC1 as an opt-in
+(depth_encoding="16UC1": within 0.5 mm, refusing depth that is not finite or beyond 65.535 m).
+Bags written before (uncompressed mcap or sqlite3) read as they did.
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import sys
 from collections.abc import Iterable
-from functools import lru_cache
+from functools import lru_cache, partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from rosbags.rosbag2 import Reader, Writer
-from rosbags.rosbag2.enums import StoragePlugin
+from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Nodetype, Typestore
 
@@ -46,6 +71,11 @@ from difnav_sim.observation import (  # noqa: F401
 )
 
 from .records import DecisionRecord, EpisodeRecord
+
+if sys.version_info >= (3, 14):  # the zstd module rosbags writes with
+    from compression import zstd as _zstd
+else:
+    from backports import zstd as _zstd
 
 log = logging.getLogger(__name__)
 
@@ -68,6 +98,20 @@ EPISODE_TOPICS = {
 
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 BAG_VERSION = 9  # rosbag2 format of Jazzy
+
+# Compression of new bags (see the module docstring): "zstd" (mcap: chunk compression;
+# sqlite3: per-message) or "none" (the bags of before).
+COMPRESSIONS = ("zstd", "none")
+DEFAULT_COMPRESSION = "zstd"
+# zstd level of mcap chunks: 9 makes bags of the simulator's panoramas 1.36x (128 px) / 1.19x
+# (64 px) smaller than zstd's default 3 for ~7 ms more per 128 px decision; decompression is as
+# fast at any level.
+DEFAULT_ZSTD_LEVEL = 9
+ZSTD_LEVELS = range(1, 23)
+COMPRESSION_KEY = "difnav_compression"  # custom_data of metadata.yaml: what the writer used
+# Depth encodings write_episode_record writes: 32FC1 metres (exact, the default, what the
+# simulator publishes) or 16UC1 millimetres (rounded; finite depth up to 65.535 m only).
+WRITTEN_DEPTH_ENCODINGS = ("32FC1", "16UC1")
 
 RESULT_FIELDS = (
     "episode_id", "scene_id", "scene_category", "end_reason", "success", "oracle_success",
@@ -216,15 +260,34 @@ def panorama_to_numpy(msg: Any, images: bool = True) -> PanoramaArrays:
     return decode_panorama(msg, images=images)
 
 
+def _check_written_depth(depth: np.ndarray, depth_encoding: str) -> None:
+    """ValueError for an encoding the writer does not write, or depth 16UC1 cannot hold."""
+    if depth_encoding not in WRITTEN_DEPTH_ENCODINGS:
+        raise ValueError(f"depth_encoding {depth_encoding!r}: expected one of "
+                         f"{list(WRITTEN_DEPTH_ENCODINGS)}")
+    if depth_encoding == "16UC1":
+        values = np.asarray(depth)
+        if not np.all(np.isfinite(values)):
+            raise ValueError("16UC1 depth cannot hold NaN or inf (the codec would write 0 mm); "
+                             "write such depth as 32FC1")
+        if values.size and (float(values.min()) < 0.0 or float(values.max()) > 65.535):
+            raise ValueError(f"16UC1 depth holds 0-65.535 m, got {float(values.min()):g}-"
+                             f"{float(values.max()):g} m; write it as 32FC1")
+
+
 def numpy_to_panorama(rgb: np.ndarray, depth: np.ndarray, headings: np.ndarray, hfov: float,
                       max_depth: float, stamp_ns: int = 0, frame_id: str = "base_link",
-                      store: Typestore | None = None) -> Any:
+                      store: Typestore | None = None, depth_encoding: str = "32FC1") -> Any:
     """A difnav_msgs/Panorama of rgb [V,H,W,3] uint8 and depth [V,H,W] (metres) arrays, encoded
-    as the simulator publishes it (rgb8, 32FC1)."""
+    as the simulator publishes it (rgb8, 32FC1), or with 16UC1 millimetre depth
+    (depth_encoding="16UC1": rounded to the millimetre; ValueError unless every depth is finite
+    and within 0-65.535 m, since the codec would write NaN/inf and larger depths as 0 / 65535)."""
     store = store or get_episode_typestore()
+    _check_written_depth(depth, depth_encoding)
     return encode_panorama(rgb, depth, headings, hfov, max_depth, header=header(stamp_ns, frame_id, store),
                            make_panorama=store.types["difnav_msgs/msg/Panorama"],
-                           make_image=store.types["sensor_msgs/msg/Image"])
+                           make_image=store.types["sensor_msgs/msg/Image"],
+                           depth_encoding=depth_encoding)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -236,18 +299,45 @@ class EpisodeBagWriter:
 
     The bag is written to `<path>.partial/<name>` and renamed to `<path>` after close() wrote
     the /bag_complete marker; an exception inside the `with` block leaves the `.partial` dir.
+
+    compression: "zstd" (the default: mcap chunk compression, or per-message compression for
+    sqlite3; see the module docstring) or "none" (uncompressed, as bags were before).
+    compression_level: zstd level 1-22 of mcap chunks (default DEFAULT_ZSTD_LEVEL); sqlite3's
+    per-message compression always uses rosbags' level 3.
     """
 
-    def __init__(self, path: str | os.PathLike, storage: str = "mcap"):
+    def __init__(self, path: str | os.PathLike, storage: str = "mcap",
+                 compression: str = DEFAULT_COMPRESSION, compression_level: int | None = None):
         if storage not in STORAGES:
             raise ValueError(f"storage {storage!r}: expected one of {sorted(STORAGES)}")
+        if compression not in COMPRESSIONS:
+            raise ValueError(f"compression {compression!r}: expected one of {list(COMPRESSIONS)}")
+        if compression_level is None:
+            compression_level = DEFAULT_ZSTD_LEVEL
+        if isinstance(compression_level, bool) or not isinstance(compression_level, int) \
+                or compression_level not in ZSTD_LEVELS:
+            raise ValueError(f"compression_level {compression_level!r}: expected an integer "
+                             f"{ZSTD_LEVELS.start}-{ZSTD_LEVELS.stop - 1}")
         self.path = Path(path)
         self.storage = storage
+        self.compression = compression
+        self.compression_level = int(compression_level)
         self.partial_dir = self.path.with_name(self.path.name + PARTIAL_SUFFIX)
         self.store = get_episode_typestore()
         self._writer: Writer | None = None
         self._connections: dict[tuple[str, str], Any] = {}
         self._last_ns = 0
+        self._level_applied = True
+
+    @property
+    def compression_description(self) -> str:
+        """What the bag's data is compressed with, as recorded in its custom_data."""
+        if self.compression == "none":
+            return "none"
+        if self.storage == "mcap":
+            level = self.compression_level if self._level_applied else "default"
+            return f"zstd level {level} mcap chunks"
+        return "zstd rosbag2 messages"
 
     def open(self) -> EpisodeBagWriter:
         if self.path.exists():
@@ -256,9 +346,16 @@ class EpisodeBagWriter:
             raise FileExistsError(f"{self.partial_dir} exists: a partial bag of an earlier writer; "
                                   "remove it or choose another path")
         self.partial_dir.mkdir(parents=True)
-        self._writer = Writer(self.partial_dir / self.path.name, version=BAG_VERSION,
-                              storage_plugin=STORAGES[self.storage])
-        self._writer.open()
+        writer = Writer(self.partial_dir / self.path.name, version=BAG_VERSION,
+                        storage_plugin=STORAGES[self.storage])
+        if self.compression == "zstd":
+            mode = CompressionMode.STORAGE if self.storage == "mcap" else CompressionMode.MESSAGE
+            writer.set_compression(mode, CompressionFormat.ZSTD)
+        writer.open()
+        if self.compression == "zstd" and self.storage == "mcap" \
+                and not _set_chunk_zstd_level(writer, self.compression_level):
+            self._level_applied = False
+        self._writer = writer
         return self
 
     def __enter__(self) -> EpisodeBagWriter:
@@ -301,6 +398,7 @@ class EpisodeBagWriter:
         self.write(COMPLETE_TOPIC, COMPLETE_MSGTYPE, default_message(COMPLETE_MSGTYPE, self.store),
                    self._last_ns)
         self._writer.set_custom_data("difnav_episode_bag", "complete")
+        self._writer.set_custom_data(COMPRESSION_KEY, self.compression_description)
         writer, self._writer = self._writer, None
         writer.close()
         (self.partial_dir / self.path.name).rename(self.path)
@@ -314,9 +412,34 @@ class EpisodeBagWriter:
             writer.abort()
 
 
+def _set_chunk_zstd_level(writer: Writer, level: int) -> bool:
+    """Make rosbags' mcap storage compress its chunks at zstd `level`.
+
+    rosbags (0.11) compresses mcap chunks with its zstd module's default level and has no
+    argument for it; its storage writer calls `compressor(bytes)` per chunk, so that callable is
+    replaced. Should a rosbags version not have it, the chunks keep rosbags' level (the bag is
+    as valid, only larger), a warning says so and False is returned.
+    """
+    storage = getattr(writer, "storage", None)
+    if getattr(storage, "compression", None) == "zstd" and callable(getattr(storage, "compressor", None)):
+        storage.compressor = partial(_zstd.compress, level=level)
+        return True
+    log.warning("this rosbags version's mcap writer takes no zstd level; its chunks use "
+                "rosbags' default level instead of %d", level)
+    return False
+
+
 def write_episode_record(path: str | os.PathLike, record: EpisodeRecord, storage: str = "mcap",
-                         start_ns: int = 1_000_000_000, step_ns: int = 100_000_000) -> Path:
-    """Write an EpisodeRecord as an episode bag (synthetic data, converted demonstrations)."""
+                         start_ns: int = 1_000_000_000, step_ns: int = 100_000_000,
+                         compression: str = DEFAULT_COMPRESSION,
+                         compression_level: int | None = None,
+                         depth_encoding: str = "32FC1") -> Path:
+    """Write an EpisodeRecord as an episode bag (synthetic data, converted demonstrations,
+    in-process collection). compression / compression_level: as EpisodeBagWriter's (default
+    zstd chunks). depth_encoding: "32FC1" (exact, the default) or "16UC1" (millimetres; see
+    numpy_to_panorama)."""
+    for d in record.decisions:  # before the bag is opened: a refusal leaves no partial bag
+        _check_written_depth(d.depth, depth_encoding)
     store = get_episode_typestore()
     T = store.types
     info = default_message(
@@ -330,14 +453,15 @@ def write_episode_record(path: str | os.PathLike, record: EpisodeRecord, storage
         reference_path=[point_msg(p, store) for p in np.asarray(record.reference_path).reshape(-1, 3)],
         max_steps=int(record.max_steps),
     )
-    with EpisodeBagWriter(path, storage) as bag:
+    with EpisodeBagWriter(path, storage, compression, compression_level) as bag:
         bag.write("/episode", "difnav_msgs/msg/EpisodeInfo", info, start_ns)
         bag.write("/instruction", "std_msgs/msg/String", T["std_msgs/msg/String"](data=record.instruction),
                   start_ns)
         t = start_ns
         for d in record.decisions:
             t += step_ns
-            pano = numpy_to_panorama(d.rgb, d.depth, d.headings, d.hfov, d.max_depth, t, store=store)
+            pano = numpy_to_panorama(d.rgb, d.depth, d.headings, d.hfov, d.max_depth, t, store=store,
+                                     depth_encoding=depth_encoding)
             bag.write("/panorama", "difnav_msgs/msg/Panorama", pano, t)
             odom = default_message(
                 "nav_msgs/msg/Odometry", store, header=header(t, "odom", store),

@@ -133,14 +133,18 @@ class InProcessRollout:
         return EpisodeOutcome(result, record, samples, step, time.perf_counter() - began)
 
 
-def write_bag(outcome: EpisodeOutcome, out_dir: Path, storage: str = "mcap") -> Path:
-    """The outcome's record as an episode bag under out_dir (episode_<id>)."""
-    from ..data.bags import write_episode_record
+def write_bag(outcome: EpisodeOutcome, out_dir: Path, storage: str = "mcap",
+              compression: str | None = None, compression_level: int | None = None) -> Path:
+    """The outcome's record as an episode bag under out_dir (episode_<id>). compression /
+    compression_level: as data.bags.EpisodeBagWriter's (None: its default, zstd chunks)."""
+    from ..data.bags import DEFAULT_COMPRESSION, write_episode_record
 
     if outcome.record is None:
         raise ValueError("the rollout was run without record=True")
     path = Path(out_dir) / f"episode_{outcome.record.episode_id}"
-    return write_episode_record(path, outcome.record, storage=storage)
+    return write_episode_record(path, outcome.record, storage=storage,
+                                compression=compression or DEFAULT_COMPRESSION,
+                                compression_level=compression_level)
 
 
 def _row(outcome: EpisodeOutcome, episode) -> dict:
