@@ -177,6 +177,10 @@ def test_packed_samples_give_the_collated_batches(bag_dir, cache_dir):
     assert set(fast) == set(reference)
     for key in reference:
         assert torch.equal(fast[key], reference[key]), key
+    # the episodes' features now share the packed tables' memory (no second copy)
+    for key, table in packed.tables.items():
+        assert all(f.panorama[key].untyped_storage().data_ptr() == table.untyped_storage().data_ptr()
+                   for f in data.features)
 
 
 def test_held_out_validation_is_logged_and_plotted(bag_dir, cache_dir, tmp_path):

@@ -239,6 +239,11 @@ class PackedSamples:
             parts = [f.panorama[key] for f in dataset.features]
             zero = torch.zeros_like(parts[0][:1])  # row `total`: the padding of missing history
             tables[key] = torch.cat(parts + [zero])
+            # The episodes' features become views into the table, so their own copies are freed:
+            # the frozen features are most of a training run's memory.
+            for f, start in zip(dataset.features, offsets):
+                f.panorama[key] = tables[key][start:start + f.panorama[key].shape[0]]
+            del parts
         self.tables = tables
         h = dataset.history_len
         index = torch.full((len(dataset), 1 + h), total, dtype=torch.long)
