@@ -43,8 +43,14 @@ def room():
     return box_room()
 
 
-def test_frame_layout(room):
-    frame = PanoramaRenderer(room, width=32, height=24, num_views=12).render((0, 0, 0, 0))
+@pytest.fixture(params=["strip", "per_view"])
+def method(request):
+    """The tests of what a frame shows hold for both renderers (test_rendering_strip.py compares them)."""
+    return request.param
+
+
+def test_frame_layout(room, method):
+    frame = PanoramaRenderer(room, width=32, height=24, num_views=12, method=method).render((0, 0, 0, 0))
     assert isinstance(frame, PanoramaFrame)
     assert frame.rgb.shape == (12, 24, 32, 3) and frame.rgb.dtype == np.uint8
     assert frame.depth.shape == (12, 24, 32) and frame.depth.dtype == np.float32
@@ -53,8 +59,8 @@ def test_frame_layout(room):
     assert frame.hfov == pytest.approx(math.radians(90))
 
 
-def test_depth_is_along_the_view_axis(room):
-    renderer = PanoramaRenderer(room, width=128, height=128)
+def test_depth_is_along_the_view_axis(room, method):
+    renderer = PanoramaRenderer(room, width=128, height=128, method=method)
     frame = renderer.render((0.0, 0.0, 0.0, 0.0))
     # view 0 faces the x = 4 wall: the centre and an off-axis pixel both read 4 m
     assert frame.depth[0, 64, 64] == pytest.approx(4.0, abs=0.01)
@@ -69,8 +75,8 @@ def test_depth_is_along_the_view_axis(room):
     assert frame.depth[0, 127, 64] == pytest.approx(1.25 / below, abs=0.01)
 
 
-def test_view_order_counter_clockwise(room):
-    frame = PanoramaRenderer(room, width=64, height=64).render((0.0, 2.0, 0.0, 0.0))
+def test_view_order_counter_clockwise(room, method):
+    frame = PanoramaRenderer(room, width=64, height=64, method=method).render((0.0, 2.0, 0.0, 0.0))
     assert is_red(frame.rgb[3, 32, 32])  # 90 deg CCW = +y = left
     assert frame.depth[3, 32, 32] == pytest.approx(2.0, abs=0.01)
     for view in (0, 6, 9):
@@ -83,39 +89,39 @@ def test_view_order_counter_clockwise(room):
     assert top[2] > top[1] and bottom[1] > bottom[2]
 
 
-def test_yaw_turns_the_views(room):
-    renderer = PanoramaRenderer(room, width=32, height=32)
+def test_yaw_turns_the_views(room, method):
+    renderer = PanoramaRenderer(room, width=32, height=32, method=method)
     frame = renderer.render((0.0, 2.0, 0.0, math.pi / 2))
     assert is_red(frame.rgb[0, 16, 16])
     assert frame.depth[0, 16, 16] == pytest.approx(2.0, abs=0.01)
     assert frame.depth[3, 16, 16] == pytest.approx(3.0, abs=0.01)
 
 
-def test_camera_height_and_floor_z(room):
+def test_camera_height_and_floor_z(room, method):
     shifted = room.copy()
     shifted.apply_translation([0, 0, 5.0])
-    a = PanoramaRenderer(room, width=32, height=32).render((0.5, 0.5, 0.0, 0.3))
-    b = PanoramaRenderer(shifted, width=32, height=32).render((0.5, 0.5, 5.0, 0.3))
+    a = PanoramaRenderer(room, width=32, height=32, method=method).render((0.5, 0.5, 0.0, 0.3))
+    b = PanoramaRenderer(shifted, width=32, height=32, method=method).render((0.5, 0.5, 5.0, 0.3))
     np.testing.assert_allclose(a.depth, b.depth, atol=2e-3)
-    low = PanoramaRenderer(room, width=32, height=32, camera_height=0.5).render((0, 0, 0, 0))
+    low = PanoramaRenderer(room, width=32, height=32, camera_height=0.5, method=method).render((0, 0, 0, 0))
     assert low.depth[0, 31, 16] < a.depth[0, 31, 16]
 
 
-def test_lambert_shading_darkens_oblique_surfaces(room):
-    frame = PanoramaRenderer(room, width=128, height=128).render((0.0, 0.0, 0.0, 0.0))
+def test_lambert_shading_darkens_oblique_surfaces(room, method):
+    frame = PanoramaRenderer(room, width=128, height=128, method=method).render((0.0, 0.0, 0.0, 0.0))
     head_on = int(frame.rgb[0, 64, 64, 0])
     oblique = int(frame.rgb[0, 64, 2, 0])  # same grey wall, ~45 deg off its normal
     assert head_on > oblique > 0
 
 
-def test_max_depth_clips_and_misses():
+def test_max_depth_clips_and_misses(method):
     far_room = box_room()
-    frame = PanoramaRenderer(far_room, width=16, height=16, max_depth=3.0).render((0.0, 0.0, 0.0, 0.0))
+    frame = PanoramaRenderer(far_room, width=16, height=16, max_depth=3.0, method=method).render((0, 0, 0, 0))
     assert frame.depth.max() <= 3.0
     assert frame.depth[0, 8, 8] == pytest.approx(3.0)
     assert frame.depth[9, 8, 8] == pytest.approx(2.0, abs=0.01)
     # outside the room looking away from it: every ray misses
-    outside = PanoramaRenderer(far_room, width=16, height=16, num_views=1).render((20.0, 0.0, 0.0, 0.0))
+    outside = PanoramaRenderer(far_room, width=16, height=16, num_views=1, method=method).render((20, 0, 0, 0))
     assert np.all(outside.depth == 10.0)
     assert np.all(outside.rgb == 0)
 
@@ -131,7 +137,8 @@ def test_view_directions_forward_component_is_one():
 
 @pytest.mark.parametrize(
     "kwargs",
-    [dict(width=0), dict(num_views=0), dict(hfov=0.0), dict(hfov=math.pi), dict(max_depth=0.0)],
+    [dict(width=0), dict(num_views=0), dict(hfov=0.0), dict(hfov=math.pi), dict(max_depth=0.0),
+     dict(method="fast"), dict(oversample=0.0)],
 )
 def test_bad_parameters_raise(room, kwargs):
     with pytest.raises(ValueError):
@@ -148,8 +155,8 @@ def test_bad_inputs_raise(room):
         renderer.render((0, 0, float("nan"), 0))
 
 
-def test_frames_do_not_share_buffers(room):
-    renderer = PanoramaRenderer(room, width=16, height=16)
+def test_frames_do_not_share_buffers(room, method):
+    renderer = PanoramaRenderer(room, width=16, height=16, method=method)
     first = renderer.render((0.0, 0.0, 0.0, 0.0))
     depth, rgb = first.depth.copy(), first.rgb.copy()
     second = renderer.render((1.0, 1.0, 0.0, 1.0))
@@ -172,9 +179,9 @@ def test_panorama_strip_writes_rgb_and_depth_rows(room, tmp_path):
         panorama_strip(PanoramaFrame(frame.rgb[0], frame.depth, frame.headings, frame.hfov, 10.0), tmp_path / "x.png")
 
 
-def test_worker_processes_render_the_same_frames(room):
-    single = PanoramaRenderer(room, width=24, height=16)
-    with PanoramaRenderer(room, width=24, height=16, workers=2) as split:
+def test_worker_processes_render_the_same_frames(room, method):
+    single = PanoramaRenderer(room, width=24, height=16, method=method)
+    with PanoramaRenderer(room, width=24, height=16, workers=2, method=method) as split:
         for pose in [(0.0, 0.0, 0.0, 0.0), (1.0, 2.0, 0.0, 2.5)]:
             a, b = single.render(pose), split.render(pose)
             np.testing.assert_array_equal(a.rgb, b.rgb)

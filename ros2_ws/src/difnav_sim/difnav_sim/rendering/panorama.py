@@ -3,10 +3,18 @@
 A panorama is num_views pinhole views around the agent; view i looks at heading
 yaw + i * 2 pi / num_views (counter-clockwise, so view i+1 is to the left of view i).
 Image row 0 is the top, column 0 the left. Depth is the distance along the view axis.
+
+Two methods render the same frames: "strip" (the default, rendering/strip.py) casts one shared
+cylindrical strip of rays per frame (adaptively: about a third of it) and resamples it into the
+views, each pixel's depth from its own ray against the plane its strip sample hit; "per_view" casts
+every pixel's own ray and is the reference. They differ only at edges between surfaces
+(test_rendering_strip.py bounds the difference); at 12 x 128^2 "strip" takes about a fifth of the
+time (python -m difnav_sim.bench_render prints both).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import multiprocessing
 import multiprocessing.connection
@@ -20,9 +28,10 @@ from embreex import rtcore_scene
 from embreex.mesh_construction import TriangleMesh
 
 from ..observation import DEFAULT_SPEC
+from .strip import AMBIENT, StripLayout, StripTracer  # AMBIENT: the share a surface shows edge-on
 
-AMBIENT = 0.25  # share of the colour a surface shows when seen edge-on
 MISS_COLOUR = np.zeros(3, dtype=np.float32)
+METHODS = ("strip", "per_view")
 
 
 @dataclass
@@ -98,12 +107,17 @@ class _Tracer:
         rgb_out[:] = rgb
 
 
-def _worker(conn, arrays, camera_height, max_depth, rgb_name, depth_name, start, stop, total):
+def _per_view_tracer(arrays, camera_height, max_depth, start, stop):
+    triangles, normals, colours, directions = arrays
+    return _Tracer(triangles, normals, colours, directions[start:stop], camera_height, max_depth)
+
+
+def _worker(conn, make_tracer, rgb_name, depth_name, start, stop, total):
     rgb_shm = shared_memory.SharedMemory(name=rgb_name)
     depth_shm = shared_memory.SharedMemory(name=depth_name)
     rgb = np.ndarray((total, 3), dtype=np.uint8, buffer=rgb_shm.buf)[start:stop]
     depth = np.ndarray((total,), dtype=np.float32, buffer=depth_shm.buf)[start:stop]
-    tracer = _Tracer(*arrays, camera_height, max_depth)
+    tracer = make_tracer()
     conn.send("ready")
     while True:
         try:
@@ -137,9 +151,17 @@ def _shutdown(processes, connections, memories):
 class PanoramaRenderer:
     """Renders RGB-D panoramas of one mesh; ray directions are built once per resolution.
 
-    embreex casts rays one by one while holding the GIL, so workers > 1 splits the rays over
-    that many processes (started once, results in shared memory); workers=1 renders in-process.
-    Call close() (or use it as a context manager) to stop the workers early.
+    method: "strip" (default) casts one cylindrical strip per frame and resamples it into the
+    views (3.8x fewer rays with 12 views of 90 degrees); "per_view" casts every pixel's ray
+    (the reference). "strip" only: oversample, strip samples per pinhole pixel at a view's centre
+    per axis (more narrows the edge pixels that may differ from "per_view", at more rays);
+    adaptive (default True), cast every other strip column and row and only those samples in
+    between whose neighbours disagree (a third of the rays; features narrower than two strip
+    samples may be lost, see rendering/strip.py).
+    embreex casts rays one by one while holding the GIL, so workers > 1 splits the work over
+    that many processes (started once, results in shared memory; "per_view" splits the rays,
+    "strip" the views, each process casting the part of the strip its views see); workers=1
+    renders in-process. Call close() (or use it as a context manager) to stop the workers early.
     """
 
     def __init__(
@@ -152,6 +174,9 @@ class PanoramaRenderer:
         max_depth: float = DEFAULT_SPEC.max_depth,
         camera_height: float = 1.25,
         workers: int = 1,
+        method: str = "strip",
+        oversample: float = 1.0,
+        adaptive: bool = True,
     ):
         if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
             raise ValueError("mesh must be a trimesh.Trimesh with at least one face")
@@ -165,6 +190,11 @@ class PanoramaRenderer:
             raise ValueError(f"max_depth must be > 0, got {max_depth}")
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
             raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+        if not (isinstance(oversample, (int, float)) and math.isfinite(oversample) and oversample > 0):
+            raise ValueError(f"oversample must be a finite number > 0, got {oversample!r}")
+        self.method, self.oversample, self.adaptive = method, float(oversample), bool(adaptive)
         self.width, self.height, self.num_views = int(width), int(height), int(num_views)
         self.hfov, self.max_depth, self.camera_height = float(hfov), float(max_depth), float(camera_height)
         self.headings = (np.arange(self.num_views) * (2.0 * math.pi / self.num_views)).astype(np.float32)
@@ -177,31 +207,48 @@ class PanoramaRenderer:
         # a trailing row for primID -1 (miss), so a plain gather handles misses
         normals = np.vstack([normals, np.zeros((1, 3))]).astype(np.float32)
         colours = np.vstack([colours, MISS_COLOUR[None]]).astype(np.float32)
-        triangles = triangles.astype(np.float32)
-        directions = view_directions(self.width, self.height, self.num_views, self.hfov).astype(np.float32)
-        self._num_rays = len(directions)
-        self.workers = min(workers, self._num_rays)
+        directions = view_directions(self.width, self.height, self.num_views, self.hfov)
+        self._num_rays = n = len(directions)
+        if method == "per_view":
+            self.workers = min(workers, n)
+            bounds = np.linspace(0, n, self.workers + 1).astype(int)
+            arrays = (triangles.astype(np.float32), normals, colours, directions.astype(np.float32))
+            make = functools.partial(_per_view_tracer, arrays, self.camera_height, self.max_depth)
+        else:
+            # whole views per process: each casts only the part of the strip its views read
+            self.workers = min(workers, self.num_views)
+            pixels = self.height * self.width
+            bounds = np.linspace(0, self.num_views, self.workers + 1).astype(int) * pixels
+            # plane offsets c = n . vertex in float64, before the vertices go to float32
+            offsets = np.einsum("ij,ij->i", normals[:-1].astype(np.float64), triangles[:, 0])
+            table = np.zeros((len(normals), 8), dtype=np.float32)
+            table[:, 0:3] = normals
+            table[:-1, 3] = offsets
+            table[-1, 3] = 1.0  # the miss row: plane 0 . p = 1, which no ray meets (depth = max_depth)
+            table[:, 4:7] = colours
+            layout = StripLayout(directions, self.width, self.hfov, self.oversample)
+            make = functools.partial(StripTracer, triangles.astype(np.float32), table, layout,
+                                     camera_height=self.camera_height, max_depth=self.max_depth,
+                                     adaptive=self.adaptive)
+        self._bounds = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
 
         if self.workers == 1:
-            self._tracer = _Tracer(triangles, normals, colours, directions, self.camera_height, self.max_depth)
+            self._tracer = make(0, n)
             return
         self._tracer = None
-        n = self._num_rays
         self._rgb_shm = shared_memory.SharedMemory(create=True, size=3 * n)
         self._depth_shm = shared_memory.SharedMemory(create=True, size=4 * n)
         self._rgb = np.ndarray((n, 3), dtype=np.uint8, buffer=self._rgb_shm.buf)
         self._depth = np.ndarray((n,), dtype=np.float32, buffer=self._depth_shm.buf)
         # fork: spawn would re-run the caller's __main__; the children only touch numpy and embree
         context = multiprocessing.get_context("fork")
-        bounds = np.linspace(0, n, self.workers + 1).astype(int)
         self._connections, self._processes = [], []
-        for start, stop in zip(bounds[:-1], bounds[1:]):
+        for start, stop in self._bounds:
             ours, theirs = context.Pipe()
-            arrays = (triangles, normals, colours, directions[start:stop])
             process = context.Process(
                 target=_worker, daemon=True,
-                args=(theirs, arrays, self.camera_height, self.max_depth, self._rgb_shm.name,
-                      self._depth_shm.name, int(start), int(stop), n),
+                args=(theirs, functools.partial(make, start, stop), self._rgb_shm.name,
+                      self._depth_shm.name, start, stop, n),
             )
             process.start()
             self._connections.append(ours)
