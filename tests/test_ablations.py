@@ -6,8 +6,8 @@ import re
 
 import pytest
 
-from difnav_policy.evaluation import ablations
-from difnav_policy.evaluation.ablations import FAMILIES, PAPER, main, variant_config
+from difnav_policy.experiments import ablations
+from difnav_policy.experiments.ablations import FAMILIES, PAPER, main, variant_config
 from difnav_policy.training.train import load_config
 
 from conftest import TINY_SIZE

@@ -5,11 +5,11 @@ import os
 import signal
 
 
-from difnav_policy.dagger.rounds import collect, recording
+from difnav_policy.dagger.collect import collect, recording
 from difnav_policy.data.bags import list_episode_bags, read_episode_bag
-from difnav_policy.evaluation.evaluate import select_episodes
-from difnav_policy.evaluation.runner import EpisodeRunner
-from difnav_policy.evaluation.stack import Stack, wait_for
+from difnav_policy.episodes import select_episodes
+from difnav_policy.graph.runner import EpisodeRunner
+from difnav_policy.graph.stack import Stack, wait_for
 
 OBSERVATION = {"num_views": 12, "height": 32, "width": 32, "max_depth": 10.0, "oracle_radius": 0.5}
 
@@ -99,7 +99,7 @@ def test_simulator_death_mid_episode_is_survived(tiny_dataset, tmp_path):
     restarts the simulator and runs the episode again; every bag stays readable."""
     import threading
 
-    from difnav_policy.evaluation.evaluate import run_episodes
+    from difnav_policy.graph.runner import run_episodes
 
     _, episodes = select_episodes(tiny_dataset, "train", None, 2)
     bag_dir = tmp_path / "bags"

@@ -31,8 +31,8 @@ setup(
             "baseline = difnav_policy.nodes.baseline_node:main",
             "train = difnav_policy.training.train:main",
             "evaluate = difnav_policy.evaluation.evaluate:main",
-            "dagger = difnav_policy.dagger.rounds:main",
-            "ablations = difnav_policy.evaluation.ablations:main",
+            "dagger = difnav_policy.experiments.dagger_protocol:main",
+            "ablations = difnav_policy.experiments.ablations:main",
         ],
     },
 )

@@ -7,12 +7,23 @@
   <maintainer email="difnav@example.org">DifNav maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- ROS: the simulator node -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>difnav_msgs</exec_depend>
+
+  <!-- Python libraries with a rosdep key (trimesh's is a pip key). embreex (the ray tracer) has
+       none and comes from requirements.txt, as do the pinned versions of all of them. -->
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-shapely</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-trimesh-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

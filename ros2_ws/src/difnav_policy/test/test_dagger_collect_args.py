@@ -6,30 +6,31 @@ from types import SimpleNamespace
 
 import pytest
 
-from difnav_policy.dagger import rounds
+from difnav_policy.dagger import collect
+from difnav_policy.experiments import dagger_protocol
 from difnav_policy.resources import default_checkpoint_path
 
 
 @pytest.fixture
 def bundled(monkeypatch, tmp_path):
     """A stand-in for the bundled checkpoint, so that the tests do not depend on the checkout."""
-    assert rounds.default_checkpoint_path is default_checkpoint_path  # the navigator's default
+    assert collect.default_checkpoint_path is default_checkpoint_path  # the navigator's default
     path = tmp_path / "difnav_default.pt"
     path.write_bytes(b"")
-    monkeypatch.setattr(rounds, "default_checkpoint_path", lambda: path)
+    monkeypatch.setattr(collect, "default_checkpoint_path", lambda: path)
     return path
 
 
 def test_alpha_below_one_without_a_checkpoint_rolls_out_the_bundled_one(bundled, capsys):
-    assert rounds.collect_checkpoint(0.1, None) == bundled
+    assert collect.collect_checkpoint(0.1, None) == bundled
     assert f"bundled checkpoint {bundled}" in capsys.readouterr().err
 
 
 def test_a_given_checkpoint_and_expert_demonstrations_are_left_as_asked(bundled, capsys):
     given = Path("runs/round_3/checkpoint.pt")
-    assert rounds.collect_checkpoint(0.1, given) == given
-    assert rounds.collect_checkpoint(1.0, given) == given
-    assert rounds.collect_checkpoint(1.0, None) is None
+    assert collect.collect_checkpoint(0.1, given) == given
+    assert collect.collect_checkpoint(1.0, given) == given
+    assert collect.collect_checkpoint(1.0, None) is None
     assert capsys.readouterr().err == ""
 
 
@@ -41,10 +42,10 @@ def test_the_command_line_passes_the_bundled_checkpoint_to_collect(bundled, monk
         calls.append({"ids": ids, "alpha": alpha, "checkpoint": checkpoint, **options})
         return [object()], [], 1.0
 
-    monkeypatch.setattr(rounds, "collect", fake_collect)
-    monkeypatch.setattr(rounds, "select_episodes",
+    monkeypatch.setattr(dagger_protocol, "collect", fake_collect)
+    monkeypatch.setattr(dagger_protocol, "select_episodes",
                         lambda *args: (None, [SimpleNamespace(episode_id="7")]))
-    code = rounds.main(["collect", "--dataset", str(tmp_path), "--out", str(tmp_path / "bags"),
+    code = dagger_protocol.main(["collect", "--dataset", str(tmp_path), "--out", str(tmp_path / "bags"),
                         "--alpha", "0.1", "--episodes", "1"])
     assert code == 0
     # No observation: collect() takes it from the checkpoint, not from --config.
@@ -57,9 +58,9 @@ def test_without_a_bundled_checkpoint_it_is_a_clear_error(monkeypatch, tmp_path,
     def must_not_run(*args, **kwargs):
         raise AssertionError("collect must not run without a policy")
 
-    monkeypatch.setattr(rounds, "default_checkpoint_path", lambda: tmp_path / "missing.pt")
-    monkeypatch.setattr(rounds, "collect", must_not_run)
-    code = rounds.main(["collect", "--dataset", str(tmp_path), "--out", str(tmp_path / "bags"),
+    monkeypatch.setattr(collect, "default_checkpoint_path", lambda: tmp_path / "missing.pt")
+    monkeypatch.setattr(dagger_protocol, "collect", must_not_run)
+    code = dagger_protocol.main(["collect", "--dataset", str(tmp_path), "--out", str(tmp_path / "bags"),
                         "--alpha", "0.5"])
     assert code == 2
     err = capsys.readouterr().err

@@ -9,8 +9,9 @@ from types import SimpleNamespace
 import pytest
 
 from difnav_policy.dagger import rounds
-from difnav_policy.dagger.rounds import DaggerConfig, ROUND_TRAIN_DEFAULTS, run_rounds
-from difnav_policy.evaluation import ablations
+from difnav_policy.dagger.rounds import ROUND_TRAIN_DEFAULTS
+from difnav_policy.experiments import ablations, dagger_protocol
+from difnav_policy.experiments.dagger_protocol import DaggerConfig, run_rounds
 from difnav_policy.training.config import TrainConfig
 
 from test_train_config import field_docs
@@ -18,7 +19,8 @@ from test_train_config import field_docs
 
 @pytest.fixture
 def fake_protocol(monkeypatch, tmp_path):
-    """collect, train_round, evaluate and the episode list of rounds, recording their calls."""
+    """collect, train_round, evaluate and the episode list of the protocol and of its rounds
+    (dagger.rounds.run_round), recording their calls."""
     calls = {"collect": [], "train": [], "evaluate": []}
 
     def fake_collect(dataset, split, ids, bag_dir, alpha, checkpoint, out_dir, **options):
@@ -36,10 +38,11 @@ def fake_protocol(monkeypatch, tmp_path):
         calls["evaluate"].append({"checkpoint": checkpoint, "split": split, **options})
         return {"all": {"SR": 50.0, "SPL": 40.0, "NE": 1.0}}
 
-    monkeypatch.setattr(rounds, "collect", fake_collect)
-    monkeypatch.setattr(rounds, "train_round", fake_train_round)
-    monkeypatch.setattr(rounds, "evaluate", fake_evaluate)
-    monkeypatch.setattr(rounds, "select_episodes", lambda dataset, split, *a: (
+    for module in (rounds, dagger_protocol):
+        monkeypatch.setattr(module, "collect", fake_collect)
+        monkeypatch.setattr(module, "train_round", fake_train_round)
+    monkeypatch.setattr(dagger_protocol, "evaluate", fake_evaluate)
+    monkeypatch.setattr(dagger_protocol, "select_episodes", lambda dataset, split, *a: (
         None, [SimpleNamespace(episode_id=str(i)) for i in range(5)]))
     return calls
 
@@ -91,10 +94,12 @@ def test_run_rounds_collects_aggregates_fine_tunes_and_evaluates(fake_protocol, 
 
 def test_dagger_run_command_builds_the_config(monkeypatch, tmp_path):
     seen = []
-    monkeypatch.setattr(rounds, "run_rounds", lambda config: seen.append(config) or Path("last.pt"))
-    assert rounds.main(["run", "--dataset", str(tmp_path), "--init", "bc.pt", "--out", str(tmp_path),
-                        "--bags", "a", "--rounds", "2", "--episodes", "4", "--alpha", "0.25",
-                        "--steps", "50", "--lr", "2e-4", "--seed", "3"]) == 0
+    monkeypatch.setattr(dagger_protocol, "run_rounds",
+                        lambda config: seen.append(config) or Path("last.pt"))
+    assert dagger_protocol.main(["run", "--dataset", str(tmp_path), "--init", "bc.pt",
+                                 "--out", str(tmp_path), "--bags", "a", "--rounds", "2",
+                                 "--episodes", "4", "--alpha", "0.25", "--steps", "50",
+                                 "--lr", "2e-4", "--seed", "3"]) == 0
     assert seen == [DaggerConfig(init=Path("bc.pt"), out=tmp_path, dataset=tmp_path, bags=("a",),
                                  rounds=2, episodes=4, alpha=0.25, seed=3,
                                  train=TrainConfig(steps=50, lr=2e-4, seed=3))]
@@ -108,13 +113,13 @@ def test_dagger_pipeline_trains_bc_rounds_and_final_with_one_train_config(fake_p
         seen.append(config)
         return config.out / "round_1" / "checkpoint.pt"
 
-    monkeypatch.setattr(rounds, "run_rounds", fake_run_rounds)
-    monkeypatch.setattr(rounds.report, "markdown_table", lambda summary: "table")
+    monkeypatch.setattr(dagger_protocol, "run_rounds", fake_run_rounds)
+    monkeypatch.setattr(dagger_protocol.report, "markdown_table", lambda summary: "table")
     out = tmp_path / "pipe"
-    assert rounds.main(["pipeline", "--dataset", str(tmp_path), "--out", str(out), "--rounds", "1",
-                        "--demo-episodes", "2", "--bc-steps", "40", "--final-steps", "20",
-                        "--steps", "10", "--lr", "5e-4", "--num-threads", "1",
-                        "--seed", "2"]) == 0
+    assert dagger_protocol.main(["pipeline", "--dataset", str(tmp_path), "--out", str(out),
+                                 "--rounds", "1", "--demo-episodes", "2", "--bc-steps", "40",
+                                 "--final-steps", "20", "--steps", "10", "--lr", "5e-4",
+                                 "--num-threads", "1", "--seed", "2"]) == 0
     shared = TrainConfig(steps=10, lr=5e-4, num_threads=1, seed=2)
     bc, final = fake_protocol["train"]
     assert (bc["out"], bc["init"], bc["config"], bc["settings"]) == \

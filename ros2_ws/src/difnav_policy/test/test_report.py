@@ -4,7 +4,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from difnav_policy.evaluation.evaluate import route_balanced
+from difnav_policy.episodes import route_balanced
 from difnav_policy.evaluation.report import markdown_table, summarise, wilson_interval
 
 

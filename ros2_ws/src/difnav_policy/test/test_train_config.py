@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from difnav_policy.dagger import rounds
-from difnav_policy.evaluation import ablations
+from difnav_policy.experiments import ablations, dagger_protocol
 from difnav_policy.training import train as train_module
 from difnav_policy.training.config import (TrainConfig, TrainConfigError, add_train_arguments,
                                            flag, train_config_from_args)
@@ -201,8 +201,9 @@ def old_rounds_train_flags(argv):
 def test_dagger_flags_parse_as_before_but_device_defaults_to_auto(argv):
     old = old_rounds_train_flags(argv)
     for command in (["run", "--init", "bc.pt", "--out", "o"], ["pipeline", "--out", "o"]):
-        args = rounds.parse_args(command + argv)
-        config = rounds.rounds_config_from_args(args, **rounds.pipeline_rounds(args))
+        args = dagger_protocol.parse_args(command + argv)
+        config = dagger_protocol.rounds_config_from_args(
+            args, **dagger_protocol.pipeline_rounds(args))
         expected = TrainConfig(steps=old.steps, lr=old.lr, num_threads=old.num_threads,
                                seed=old.seed,
                                # Was "cpu": now as train and ablations, cuda when available.
@@ -212,14 +213,15 @@ def test_dagger_flags_parse_as_before_but_device_defaults_to_auto(argv):
 
 
 def test_dagger_exposes_the_other_training_flags_but_epochs():
-    args = rounds.parse_args(["run", "--init", "bc.pt", "--out", "o", "--batch-size", "8",
-                              "--warmup-steps", "10", "--cache-dir", "/tmp/f", "--no-progress"])
-    train = rounds.rounds_config_from_args(args).train
+    args = dagger_protocol.parse_args(["run", "--init", "bc.pt", "--out", "o", "--batch-size",
+                                       "8", "--warmup-steps", "10", "--cache-dir", "/tmp/f",
+                                       "--no-progress"])
+    train = dagger_protocol.rounds_config_from_args(args).train
     assert (train.batch_size, train.warmup_steps, train.cache_dir, train.progress) == \
         (8, 10, "/tmp/f", False)
     for refused in (["--epochs", "2"], ["--val-every", "5"]):
         with pytest.raises(SystemExit):
-            rounds.parse_args(["run", "--init", "bc.pt", "--out", "o", *refused])
+            dagger_protocol.parse_args(["run", "--init", "bc.pt", "--out", "o", *refused])
 
 
 def test_ablation_flags_parse_as_before():

@@ -70,6 +70,7 @@ from difnav_sim.observation import (  # noqa: F401
     yaw_from_quaternion,
 )
 
+from ..resources import package_share_file
 from .records import DecisionRecord, EpisodeRecord
 
 if sys.version_info >= (3, 14):  # the zstd module rosbags writes with
@@ -129,27 +130,14 @@ class BagError(ValueError):
 
 
 def difnav_msgs_dir() -> Path:
-    """Directory of difnav_msgs' .msg files: the installed share dir, else the source tree."""
-    try:
-        from ament_index_python.packages import (
-            PackageNotFoundError,
-            get_package_share_directory,
-        )
-
-        try:
-            share = Path(get_package_share_directory("difnav_msgs")) / "msg"
-            if share.is_dir():
-                return share
-        except (PackageNotFoundError, OSError, ValueError, LookupError):
-            pass
-    except ImportError:
-        pass
-    source = Path(__file__).resolve().parents[3] / "difnav_msgs" / "msg"
-    if source.is_dir():
-        return source
+    """Directory of difnav_msgs' .msg files: the installed share dir, else the source tree
+    (resources.package_share_file)."""
+    msg_dir = package_share_file("msg", package="difnav_msgs")
+    if msg_dir.is_dir():
+        return msg_dir
     raise FileNotFoundError(
         "difnav_msgs .msg files not found: neither the ament index (AMENT_PREFIX_PATH) nor the "
-        f"source tree ({source}) has them"
+        f"source tree ({msg_dir}) has them"
     )
 
 

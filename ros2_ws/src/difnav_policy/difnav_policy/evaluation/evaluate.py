@@ -12,88 +12,16 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections import defaultdict
 from pathlib import Path
 
-from tqdm import tqdm
-
 from difnav_policy.baselines.bounds import KINDS as BOUNDS
+from difnav_policy.episodes import select_episodes
 from difnav_policy.evaluation import report
-from difnav_policy.evaluation.runner import EpisodeRunner
-from difnav_policy.evaluation.stack import Stack
+from difnav_policy.graph.params import (LOW_LEVEL_MAX_STEPS, checkpoint_observation,
+                                        observation_fields, simulator_params)
+from difnav_policy.graph.runner import run_episodes
+from difnav_policy.graph.stack import Stack
 from difnav_sim.observation import ObservationSpec
-
-
-def dataset_split_file(dataset: Path, split: str) -> Path:
-    if dataset.is_file():
-        return dataset
-    path = dataset / "episodes" / split / f"{split}.json.gz"
-    if not path.exists():
-        raise FileNotFoundError(f"no split '{split}' in dataset {dataset} (looked for {path})")
-    return path
-
-
-def route_balanced(episodes) -> list:
-    """Episodes reordered so that every route (trajectory) comes once before any comes twice,
-    categories interleaved: the first N then cover as many routes as N can."""
-    by_category: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
-    for episode in episodes:
-        route = str(episode.trajectory_id) if episode.trajectory_id not in (None, "") else str(episode.episode_id)
-        by_category[episode.scene_category or "user"][route].append(episode)
-    per_category = []
-    for routes in by_category.values():
-        rounds = max(len(members) for members in routes.values())
-        per_category.append([members[k] for k in range(rounds) for members in routes.values()
-                             if k < len(members)])
-    longest = max((len(c) for c in per_category), default=0)
-    return [c[i] for i in range(longest) for c in per_category if i < len(c)]
-
-
-def select_episodes(dataset: Path, split: str, per_category: int | None, limit: int | None,
-                    episode_ids=None):
-    """The episodes to run: the given ids in order, else the whole split; --per-category N and
-    --episodes N pick route-balanced subsets (one instruction per route before a second one)."""
-    from difnav_sim.tasks.episode import load_r2r
-
-    r2r = load_r2r(dataset_split_file(dataset, split))
-    episodes = route_balanced(list(r2r))
-    if episode_ids:
-        wanted = [str(e) for e in episode_ids]
-        missing = [e for e in wanted if e not in r2r]
-        if missing:
-            raise KeyError(f"episodes not in split '{split}': {missing}")
-        episodes = [r2r.get(e) for e in wanted]
-    elif per_category:
-        by_category = defaultdict(list)
-        for episode in episodes:
-            by_category[episode.scene_category or "user"].append(episode)
-        episodes = route_balanced([e for members in by_category.values() for e in members[:per_category]])
-    if limit:
-        episodes = episodes[:limit]
-    return r2r, episodes
-
-
-def checkpoint_observation(checkpoint: Path) -> dict:
-    """The observation a checkpoint expects (views, resolution, depth range), read from its config."""
-    from difnav_policy.checkpoint import observation_spec, read_checkpoint_config
-
-    config = read_checkpoint_config(checkpoint)
-    return {**observation_fields(observation_spec(config)),
-            "oracle_radius": config.waypoint_spacing,
-            "max_steps": LOW_LEVEL_MAX_STEPS if config.action_head == "discrete" else 0}
-
-
-def observation_fields(spec: ObservationSpec) -> dict:
-    """The spec's part of an observation dict (what simulator_params passes on; the simulator's
-    field of view stays its default, the spec's)."""
-    return {"num_views": spec.num_views, "height": spec.height, "width": spec.width,
-            "max_depth": spec.max_depth}
-
-
-# Decisions per episode of the discrete baseline (0.25 m / 15 degree actions) when --max-steps
-# is 0: four times DifNav's 75, so its path budget (up to 75 m straight ahead) exceeds DifNav's
-# 37.5 m; VLN-CE's 500 would only lengthen failures.
-LOW_LEVEL_MAX_STEPS = 300
 
 
 AGENTS = ("difnav", *BOUNDS)
@@ -123,44 +51,6 @@ def agent_observation(agent: str, checkpoint: Path | None, width: int | None = N
         if value is not None and value != observation[name]:
             raise ValueError(f"{checkpoint} expects views of {name} {observation[name]}, got {value}")
     return observation
-
-
-def simulator_params(dataset: Path, split: str, observation: dict, seed: int,
-                     max_steps: int) -> dict:
-    return {"dataset": str(dataset), "split": split, "auto_start": False,
-            "width": observation["width"], "height": observation["height"],
-            "num_views": observation["num_views"], "max_depth": observation["max_depth"],
-            "seed": seed, "max_steps": max_steps or observation.get("max_steps", 0)}
-
-
-def run_episodes(stack: Stack, episodes, split: str, timeout: float, progress: str,
-                 restart_simulator=None, navigator: bool = True):
-    """Runs each episode once through the graph; a dead simulator is restarted (and the episode
-    retried once) when restart_simulator is given."""
-    runner = EpisodeRunner(f"difnav_runner_{int(time.time() * 1000) % 100000}")
-    runs, failures = [], []
-    try:
-        runner.wait_ready(timeout=180.0, liveness=stack.check, navigator=navigator)
-        for episode in tqdm(episodes, desc=progress, unit="episode"):
-            for attempt in range(2):
-                try:
-                    runs.append(runner.run(episode.episode_id, split, timeout=timeout,
-                                           liveness=stack.check))
-                    break
-                except (RuntimeError, TimeoutError) as error:
-                    if attempt == 0 and restart_simulator is not None:
-                        tqdm.write(f"episode {episode.episode_id}: {error}; restarting the simulator")
-                        restart_simulator()
-                        runner.reconnect()
-                        runner.wait_ready(timeout=180.0, liveness=stack.check,
-                                          navigator=navigator)
-                        continue
-                    failures.append({"episode_id": episode.episode_id, "error": str(error)})
-                    tqdm.write(f"episode {episode.episode_id} failed: {error}")
-                    break
-    finally:
-        runner.close()
-    return runs, failures
 
 
 def evaluate(checkpoint: Path, dataset: Path, split: str, out_dir: Path, per_category=None,

@@ -168,10 +168,11 @@ def main(argv=None) -> int:
 
     from ..agent import NavigatorAgent
     from ..checkpoint import load_checkpoint
+    from ..episodes import select_episodes
+    from ..graph.runner import EpisodeRun
     from ..resources import default_checkpoint_path
     from . import report
-    from .evaluate import plot_runs, select_episodes
-    from .runner import EpisodeRun
+    from .evaluate import plot_runs
 
     parser = argparse.ArgumentParser(prog="python -m difnav_policy.evaluation.in_process")
     parser.add_argument("command", choices=("eval", "collect"))

@@ -7,7 +7,7 @@ Every variant is the base config with one JSON of DifNavConfig overrides
 for the same number of steps and evaluated on val_seen through the real ROS graph (evaluate()).
 Demonstrations are recorded once per observation: the spacing variants need their own, recorded
 with oracle radius = waypoint spacing. A DAgger variant is the BC model fine-tuned by R rounds of
-`dagger run` (rounds.run_rounds) with its alpha; "none" is BC only.
+`dagger run` (experiments.dagger_protocol.run_rounds) with its alpha; "none" is BC only.
 
 Layout under --out:
   demos/<observation>/       expert bags (alpha 1), reused by every variant with that observation
@@ -29,11 +29,15 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from difnav_policy.dagger.rounds import (DaggerConfig, collect, config_observation, run_rounds,
-                                         train_round)
+from difnav_policy.dagger.collect import collect
+from difnav_policy.dagger.rounds import train_round
 from difnav_policy.data.bags import list_episode_bags, read_episode_bag
-from difnav_policy.evaluation.evaluate import evaluate, select_episodes
+from difnav_policy.episodes import select_episodes
+from difnav_policy.evaluation.evaluate import evaluate
+from difnav_policy.experiments.dagger_protocol import DaggerConfig, run_rounds
+from difnav_policy.graph.params import config_observation
 from difnav_policy.model.config import DifNavConfig
+from difnav_policy.resources import package_share_file
 from difnav_policy.training.config import TrainConfig, add_train_arguments, train_config_from_args
 from difnav_policy.training.train import load_config
 
@@ -80,12 +84,13 @@ PAPER_METRICS = ("SR", "SPL")
 
 
 def default_variants_dir() -> Path:
-    """config/ablations of the package source (colcon --symlink-install runs the sources)."""
-    return Path(__file__).resolve().parents[2] / "config" / "ablations"
+    """The package's config/ablations (resources.package_share_file)."""
+    return package_share_file("config/ablations")
 
 
 def default_base_config() -> Path:
-    return Path(__file__).resolve().parents[2] / "config" / "bundled.json"
+    """The package's config/bundled.json (resources.package_share_file)."""
+    return package_share_file("config/bundled.json")
 
 
 def digest(value) -> str:

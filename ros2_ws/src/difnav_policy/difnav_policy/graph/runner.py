@@ -1,8 +1,9 @@
 """Driving episodes through the ROS graph: /start_episode, then /instruction, until /episode_result.
 
-Used by `evaluate` and by the DAgger rounds; the simulator and the navigator (and the expert)
-are separate processes (evaluation.stack). Collects every decision's diffusion samples from
-/candidate_waypoints for the plots.
+Used by `evaluate` and by DAgger collection; the simulator and the navigator (and the expert)
+are separate processes (graph.stack). Collects every decision's diffusion samples from
+/candidate_waypoints for the plots. run_episodes runs a list of episodes once each, restarting a
+dead simulator when asked.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from tqdm import tqdm
 
 
 @dataclass
@@ -48,7 +50,7 @@ class EpisodeRunner:
 
         from difnav_msgs.msg import EpisodeResult
         from difnav_msgs.srv import StartEpisode
-        from difnav_policy.nodes.qos import COMMAND_QOS
+        from difnav_sim.nodes.qos import COMMAND_QOS
 
         self.rclpy = rclpy
         if not rclpy.ok():
@@ -138,3 +140,34 @@ class EpisodeRunner:
     def close(self) -> None:
         self.node.destroy_node()
         self.rclpy.try_shutdown()
+
+
+def run_episodes(stack, episodes, split: str, timeout: float, progress: str,
+                 restart_simulator=None, navigator: bool = True):
+    """Runs each episode once through the graph of stack (a graph.stack.Stack); a dead simulator
+    is restarted (and the episode retried once) when restart_simulator is given. Returns the
+    EpisodeRuns and the failures ({"episode_id", "error"})."""
+    runner = EpisodeRunner(f"difnav_runner_{int(time.time() * 1000) % 100000}")
+    runs, failures = [], []
+    try:
+        runner.wait_ready(timeout=180.0, liveness=stack.check, navigator=navigator)
+        for episode in tqdm(episodes, desc=progress, unit="episode"):
+            for attempt in range(2):
+                try:
+                    runs.append(runner.run(episode.episode_id, split, timeout=timeout,
+                                           liveness=stack.check))
+                    break
+                except (RuntimeError, TimeoutError) as error:
+                    if attempt == 0 and restart_simulator is not None:
+                        tqdm.write(f"episode {episode.episode_id}: {error}; restarting the simulator")
+                        restart_simulator()
+                        runner.reconnect()
+                        runner.wait_ready(timeout=180.0, liveness=stack.check,
+                                          navigator=navigator)
+                        continue
+                    failures.append({"episode_id": episode.episode_id, "error": str(error)})
+                    tqdm.write(f"episode {episode.episode_id} failed: {error}")
+                    break
+    finally:
+        runner.close()
+    return runs, failures
