@@ -226,3 +226,18 @@ def test_grounding_table_cli(bag_dir, cache_dir, tmp_path, capsys, monkeypatch):
     assert "| first |" in table and "| turn |" in table and "shuffled instruction" in table
     with pytest.raises(SystemExit):
         validation.main(["--checkpoint", str(tmp_path / "missing.pt"), "--bags", str(bag_dir)])
+
+
+def test_hard_decisions_can_be_drawn_more_often(bag_dir, cache_dir, tmp_path, caplog):
+    import logging
+
+    from difnav_policy.training.config import TrainConfig, TrainConfigError
+    from difnav_policy.training.train import train
+
+    with pytest.raises(TrainConfigError, match="hard_decision_weight"):
+        TrainConfig(steps=1, hard_decision_weight=0.0).validate()
+    with caplog.at_level(logging.INFO, logger="difnav_policy.training.train"):
+        train(small_config(), [bag_dir], tmp_path / "hard.pt", steps=3, batch_size=4, cache_dir=cache_dir,
+              progress=False, hard_decision_weight=4.0)
+    assert any("hard decisions (first, turns)" in r.getMessage() for r in caplog.records)
+    assert (tmp_path / "hard.pt").is_file()

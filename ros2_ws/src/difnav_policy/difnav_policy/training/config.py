@@ -55,6 +55,12 @@ class TrainConfig:
         spacing: Rescale every expert waypoint offset longer than 1 cm to this length [m] before
             training (the action stats are fitted to the rescaled offsets). Default None: the
             offsets as recorded.
+        hard_decision_weight: How much more often a "hard" decision is drawn than the others:
+            the first decision of an episode and turns (the expert's waypoint leaves the direction
+            of travel by more than 30 deg; training.validation.decision_kinds). They are about
+            12 % of the samples, and there the instruction, not the history, tells the way.
+            > 0; default 1.0: uniform sampling (each epoch a permutation); otherwise samples
+            are drawn with replacement by weight, an "epoch" still being len(samples) samples.
         seed: Seed of torch and numpy (rank r of torchrun uses seed + r) and of the sample
             order; >= 0. Same seed, data and settings: the same run on the same device. Default 0.
         device: Torch device, e.g. "cpu", "cuda", "cuda:1". Default None: "cuda" when available,
@@ -82,6 +88,7 @@ class TrainConfig:
     warmup_steps: int | None = None
     distance_loss_weight: float | None = None
     spacing: float | None = None
+    hard_decision_weight: float = 1.0
     seed: int = 0
     device: str | None = None
     num_threads: int | None = None
@@ -120,6 +127,7 @@ class TrainConfig:
         _integer(self, "warmup_steps", 0, optional=True)
         _real(self, "distance_loss_weight", optional=True)
         _real(self, "spacing", positive=True, optional=True, unit=" m")
+        _real(self, "hard_decision_weight", positive=True)
         _integer(self, "seed", 0)
         if self.device is not None:
             import torch
@@ -191,6 +199,8 @@ _FLAGS: dict[str, tuple[dict[str, Any], str]] = {
                                               "the config's, the paper's 1e-4); also when "
                                               "fine-tuning with --init"),
     "spacing": ({"type": float}, "rescale expert offsets to this length [m] (default: as recorded)"),
+    "hard_decision_weight": ({"type": float}, "draw first decisions and turns this many times more "
+                                              "often than straight-on ones (default %(default)s)"),
     "seed": ({"type": int}, "seed of the weights' init, the sample order and the noise "
                             "(default %(default)s)"),
     "device": ({}, "cpu | cuda | cuda:N (default: cuda when available, else cpu)"),

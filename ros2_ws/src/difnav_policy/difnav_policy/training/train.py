@@ -214,12 +214,25 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
     # as the loader's collate, many times faster); DDP and loader workers keep the DataLoader.
     packed = PackedSamples(dataset) if world == 1 and num_workers == 0 else None
     order = torch.Generator().manual_seed(seed)
+    hard_weights = None
+    if settings.hard_decision_weight != 1.0:
+        if packed is None:
+            raise ValueError("hard_decision_weight needs the packed batches (one process, num_workers 0)")
+        from .validation import decision_kinds
+
+        hard = torch.from_numpy(decision_kinds(packed.rest) != "straight")
+        hard_weights = torch.where(hard, float(settings.hard_decision_weight), 1.0).double()
+        log.info("hard decisions (first, turns): %d of %d samples, drawn x%g", int(hard.sum()),
+                 len(hard), settings.hard_decision_weight)
 
     def epoch_batches():
         if packed is None:
             yield from loader
             return
-        perm = torch.randperm(len(packed), generator=order)
+        if hard_weights is None:
+            perm = torch.randperm(len(packed), generator=order)
+        else:
+            perm = torch.multinomial(hard_weights, len(packed), replacement=True, generator=order)
         usable = len(perm) - len(perm) % batch_size if len(perm) >= batch_size else len(perm)
         for start in range(0, usable, batch_size):
             yield packed.batch(perm[start:start + batch_size])
