@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -117,6 +118,13 @@ class DifNavConfig:
             "weighted_classification".
         distance_mlp: Hidden widths of the distance head's ReLU MLP from S_t to one logit.
         distance_loss_weight: lambda in L = L_action + lambda * L_distance.
+        goal_auxiliary_weight: Not in the paper: weight of an auxiliary training loss in which
+            an MLP on S_t (model/goal_head.py) predicts the goal's bearing and distance in the
+            agent frame. The goal is never an input, so the state can only meet it by grounding
+            the instruction; every sample carries this target, while the waypoint loss needs
+            the instruction only at first decisions and turns. 0 (default): no goal head, the
+            paper's model. Inference never uses the head.
+        goal_mlp: Hidden widths of the goal head's ReLU MLP from S_t to (cos, sin, distance).
     """
 
     # Observation (what a checkpoint expects from the simulator or robot).
@@ -181,12 +189,17 @@ class DifNavConfig:
     distance_mlp: tuple[int, ...] = (64, 16)
     distance_loss_weight: float = 1e-4
 
+    # Auxiliary goal head (training only; not in the paper).
+    goal_auxiliary_weight: float = 0.0
+    goal_mlp: tuple[int, ...] = (64,)
+
     def __post_init__(self) -> None:
         self.rgb_hw = tuple(int(x) for x in self.rgb_hw)
         self.depth_hw = tuple(int(x) for x in self.depth_hw)
         self.depth_cnn_channels = tuple(int(x) for x in self.depth_cnn_channels)
         self.down_dims = tuple(int(x) for x in self.down_dims)
         self.distance_mlp = tuple(int(x) for x in self.distance_mlp)
+        self.goal_mlp = tuple(int(x) for x in self.goal_mlp)
         self.validate()
 
     def validate(self) -> None:
@@ -224,6 +237,8 @@ class DifNavConfig:
             raise ValueError(f"the discrete action head takes one action per decision; horizon must be 1, got {self.horizon}")
         if self.max_depth <= 0 or self.distance_norm_m <= 0:
             raise ValueError("max_depth and distance_norm_m must be > 0")
+        if not (self.goal_auxiliary_weight >= 0 and math.isfinite(self.goal_auxiliary_weight)):
+            raise ValueError(f"goal_auxiliary_weight must be a finite number >= 0, got {self.goal_auxiliary_weight}")
         if self.history_len < 0:
             raise ValueError(f"history_len must be >= 0, got {self.history_len}")
         if self.rgb_encoder == "clip" and not self.clip_weights:

@@ -25,6 +25,7 @@ from .encoders import (
     build_rgb_encoder,
     preprocess_depth,
 )
+from .goal_head import GoalHead
 from .regression_head import RegressionHead
 from .state_encoder import StateEncoder
 
@@ -66,6 +67,8 @@ class DifNavPolicy(nn.Module):
         else:
             self.action_head = RegressionHead(config.hidden_size, config.horizon, 2, config.regression_hidden)
         self.distance_head = DistanceHead(config)
+        # Training-only auxiliary head; absent (and so not in the state_dict) at weight 0.
+        self.goal_head = GoalHead(config) if config.goal_auxiliary_weight > 0 else None
         spacing = 1.1 * config.waypoint_spacing
         self.register_buffer("action_min", torch.full((config.horizon, 2), -spacing))
         self.register_buffer("action_max", torch.full((config.horizon, 2), spacing))
@@ -164,9 +167,10 @@ class DifNavPolicy(nn.Module):
         return self.state_encoder(self._to_device(batch))
 
     def compute_loss(self, batch: dict[str, torch.Tensor], generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
-        """L = L_WP + lambda * L_dist. Keys: pano_rgb, pano_depth [B, 1+H, V, ...], history_mask,
-        history_geometry, headings, instr_tokens, instr_mask, action [B, horizon, 2] metres,
-        distance [B] metres, stop [B] bool."""
+        """L = L_WP + lambda * L_dist (+ goal_auxiliary_weight * L_goal). Keys: pano_rgb,
+        pano_depth [B, 1+H, V, ...], history_mask, history_geometry, headings, instr_tokens,
+        instr_mask, action [B, horizon, 2] metres, distance [B] metres, stop [B] bool; goal
+        [B, 3] with the goal head."""
         for key in ("action", "distance", "stop"):
             if key not in batch:
                 raise ValueError(f"compute_loss batch lacks {key!r}")
@@ -181,7 +185,14 @@ class DifNavPolicy(nn.Module):
             action_loss = self.action_head.loss(s, self.normalise_action(action), generator=generator)
         dist_loss = self.distance_head.loss(self.distance_head(s), batch["distance"], batch["stop"])
         loss = action_loss + self.config.distance_loss_weight * dist_loss
-        return {"loss": loss, "diffusion": action_loss.detach(), "distance": dist_loss.detach()}
+        out = {"diffusion": action_loss.detach(), "distance": dist_loss.detach()}
+        if self.goal_head is not None:
+            if "goal" not in batch:
+                raise ValueError("goal_auxiliary_weight > 0 needs the batch's goal [B, 3] (from the episode records)")
+            goal_loss = self.goal_head.loss(self.goal_head(s), batch["goal"])
+            loss = loss + self.config.goal_auxiliary_weight * goal_loss
+            out["goal"] = goal_loss.detach()
+        return {"loss": loss, **out}
 
     @torch.inference_mode()
     def act(self, batch: dict[str, torch.Tensor], num_samples: int | None = None,

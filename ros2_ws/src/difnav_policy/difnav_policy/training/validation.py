@@ -69,7 +69,7 @@ class HeldOutValidation:
     def measure(self, policy, shuffle_instructions: bool = False) -> dict[str, float]:
         was_training = policy.training
         policy.eval()
-        losses, weights, angles, errors, stops, kinds = [], [], [], [], [], []
+        losses, weights, angles, errors, stops, kinds, bearings = [], [], [], [], [], [], []
         generator = torch.Generator(device="cpu")
         try:
             for k, batch in enumerate(self.batches):
@@ -94,6 +94,9 @@ class HeldOutValidation:
                 if np.all(np.isfinite(predicted)):
                     errors.extend(np.abs(predicted - truth).tolist())
                 stops.extend((act.stop.cpu().numpy() == batch["stop"].numpy()).tolist())
+                if policy.goal_head is not None:
+                    predicted_goal = policy.goal_head(policy.state(batch))
+                    bearings.extend(policy.goal_head.bearing_error_deg(predicted_goal, batch["goal"]).tolist())
         finally:
             policy.train(was_training)
         angles_arr, kinds_arr = np.asarray(angles), np.asarray(kinds)
@@ -101,6 +104,8 @@ class HeldOutValidation:
                "val_angle_deg": math.degrees(float(np.mean(angles_arr))) if angles else math.nan,
                "val_distance_mae_m": float(np.mean(errors)) if errors else math.nan,
                "val_stop_accuracy": float(np.mean(stops))}
+        if bearings:  # the auxiliary goal head's bearing error (NaN: goal too close for a bearing)
+            out["val_goal_bearing_deg"] = float(np.nanmean(bearings))
         for kind in DECISION_KINDS:
             picked = angles_arr[kinds_arr == kind] if angles else angles_arr
             out[f"val_angle_{kind}_deg"] = math.degrees(float(np.mean(picked))) if len(picked) else math.nan
@@ -151,6 +156,9 @@ def grounding_table(policy, packed: PackedSamples, max_samples: int = 4096, seed
         count = true[f"val_count_{kind}"] if kind else sum(true[f"val_count_{k}"] for k in DECISION_KINDS)
         lines.append(f"| {kind or 'all'} | {count} | {true[key]:.1f} | {shuffled[key]:.1f} |")
     lines.append(f"| distance head MAE [m] | | {true['val_distance_mae_m']:.2f} | {shuffled['val_distance_mae_m']:.2f} |")
+    if "val_goal_bearing_deg" in true:
+        lines.append(f"| goal head bearing error [deg] | | {true['val_goal_bearing_deg']:.1f} | "
+                     f"{shuffled['val_goal_bearing_deg']:.1f} |")
     return "\n".join(lines)
 
 
