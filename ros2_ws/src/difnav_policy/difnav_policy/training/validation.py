@@ -69,7 +69,7 @@ class HeldOutValidation:
     def measure(self, policy, shuffle_instructions: bool = False) -> dict[str, float]:
         was_training = policy.training
         policy.eval()
-        losses, weights, angles, errors, stops, kinds, bearings = [], [], [], [], [], [], []
+        losses, weights, angles, errors, stops, kinds, bearings, bearing_kinds = [], [], [], [], [], [], [], []
         generator = torch.Generator(device="cpu")
         try:
             for k, batch in enumerate(self.batches):
@@ -97,6 +97,7 @@ class HeldOutValidation:
                 if policy.goal_head is not None:
                     predicted_goal = policy.goal_head(policy.state(batch))
                     bearings.extend(policy.goal_head.bearing_error_deg(predicted_goal, batch["goal"]).tolist())
+                    bearing_kinds.extend(decision_kinds(batch).tolist())
         finally:
             policy.train(was_training)
         angles_arr, kinds_arr = np.asarray(angles), np.asarray(kinds)
@@ -106,6 +107,10 @@ class HeldOutValidation:
                "val_stop_accuracy": float(np.mean(stops))}
         if bearings:  # the auxiliary goal head's bearing error (NaN: goal too close for a bearing)
             out["val_goal_bearing_deg"] = float(np.nanmean(bearings))
+            bearing_arr, bearing_kind_arr = np.asarray(bearings), np.asarray(bearing_kinds)
+            for kind in DECISION_KINDS:
+                picked = bearing_arr[(bearing_kind_arr == kind) & np.isfinite(bearing_arr)]
+                out[f"val_goal_bearing_{kind}_deg"] = float(np.mean(picked)) if len(picked) else math.nan
         for kind in DECISION_KINDS:
             picked = angles_arr[kinds_arr == kind] if angles else angles_arr
             out[f"val_angle_{kind}_deg"] = math.degrees(float(np.mean(picked))) if len(picked) else math.nan
@@ -157,8 +162,10 @@ def grounding_table(policy, packed: PackedSamples, max_samples: int = 4096, seed
         lines.append(f"| {kind or 'all'} | {count} | {true[key]:.1f} | {shuffled[key]:.1f} |")
     lines.append(f"| distance head MAE [m] | | {true['val_distance_mae_m']:.2f} | {shuffled['val_distance_mae_m']:.2f} |")
     if "val_goal_bearing_deg" in true:
-        lines.append(f"| goal head bearing error [deg] | | {true['val_goal_bearing_deg']:.1f} | "
-                     f"{shuffled['val_goal_bearing_deg']:.1f} |")
+        for kind in (*DECISION_KINDS, None):
+            key = f"val_goal_bearing_{kind}_deg" if kind else "val_goal_bearing_deg"
+            lines.append(f"| goal head bearing error, {kind or 'all'} [deg] | | {true[key]:.1f} | "
+                         f"{shuffled[key]:.1f} |")
     return "\n".join(lines)
 
 
