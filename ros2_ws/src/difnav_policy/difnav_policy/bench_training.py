@@ -1,27 +1,42 @@
 """Training throughput with cached features: samples per second of one optimiser step.
 
 python -m difnav_policy.bench_training [--config PATH|cpu|paper] [--batch-size 64] [--threads 2]
+    [--repeats 10] [--reference] [--no-breakdown] [--clock wall|cpu]
 
 A step is what `train` does per batch once the frozen features are cached: the state encoder
 (with the trainable depth CNN) over the current and 3 past panoramas, the diffusion and distance
-losses, backward, AdamW. The batch is random features of the config's shapes (throughput does
-not depend on their values). The depth CNN's own forward and backward is timed apart, since it
-is the one part that a frozen depth representation would move into the cache.
+losses, backward, AdamW and the EMA update. The batch is random features of the config's shapes
+(throughput does not depend on their values; every past slot is valid, the most expensive
+case). Not timed: gathering the batch from the feature tables, the learning-rate schedule, logging.
+
+--reference also times the implementation before the training-speed work (the per-parameter
+AdamW and EMA loops, the panorama gather even when every slot is valid, glibc's default heap
+trimming) in a fresh child process, since the heap setting is process-wide, and prints the
+ratio. The breakdown times each component's forward+backward alone on the inputs it sees in a
+step (the rest: projections, embeddings, losses, the autograd engine's glue).
+
+On a machine whose cores are busy with other work, several threads spin and crawl: compare
+--threads 1 too, and --clock cpu (process CPU time) gives steadier numbers than wall time there.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
+import subprocess
+import sys
 import time
+from typing import Callable
 
 import torch
 
 from .history import GOAL_DIM, HISTORY_GEOMETRY_DIM, PROGRESS_DIM
 from .model.encoders import MINILM_DIM
 from .model.policy import DifNavPolicy
+from .model.state_encoder import StateEncoder
 from .resources import package_share_file
-from .training.train import load_config
+from .training.train import EMA_POWER, keep_freed_memory, load_config, make_optimizer
 
 INSTRUCTION_TOKENS = 40  # typical procedural instruction length in MiniLM tokens
 
@@ -46,15 +61,149 @@ def random_batch(policy: DifNavPolicy, batch_size: int, generator: torch.Generat
     }
 
 
-def _median_s(fn, repeats: int, warmup: int = 2) -> float:
+# ----- the implementation before the training-speed work, for --reference and the tests -----------
+
+def reference_panoramas(self: StateEncoder, rgb, depth, headings, valid):
+    """StateEncoder._panoramas as it was: the valid slots are always gathered and scattered back."""
+    b, slots = rgb.shape[:2]
+    idx = valid.flatten().nonzero().squeeze(-1)
+    heads = headings[:, None].expand(b, slots, -1).reshape(b * slots, -1)
+    flat_rgb = rgb.reshape(b * slots, *rgb.shape[2:]).float()
+    flat_depth = depth.reshape(b * slots, *depth.shape[2:]).float()
+    enc = self.encode_panoramas(flat_rgb[idx], flat_depth[idx], heads[idx])
+    return enc.new_zeros(b * slots, *enc.shape[1:]).index_copy(0, idx, enc).view(b, slots, *enc.shape[1:])
+
+
+def use_reference_implementation() -> None:
+    """Switch this process to the previous implementation (StateEncoder's panorama path; the
+    optimiser and EMA are chosen by `make_step`). Permanent for the process."""
+    StateEncoder._panoramas = reference_panoramas
+
+
+def make_step(policy: DifNavPolicy, batch: dict[str, torch.Tensor], generator: torch.Generator,
+              reference: bool = False) -> tuple[Callable[[], torch.Tensor], torch.optim.Optimizer]:
+    """One training step as `train` runs it (loss, backward, AdamW, EMA); returns (step, optimizer).
+    reference: the per-parameter AdamW and EMA loops of the previous implementation."""
+    from diffusers.training_utils import EMAModel
+
+    trainable = [p for p in policy.parameters() if p.requires_grad]
+    if reference:
+        optimizer = torch.optim.AdamW(trainable, lr=1e-4, weight_decay=1e-6, foreach=False)
+    else:
+        optimizer = make_optimizer(trainable, 1e-4, 1e-6)
+    ema = EMAModel(trainable, power=EMA_POWER, use_ema_warmup=True, foreach=not reference)
+
+    def step() -> torch.Tensor:
+        loss = policy.compute_loss(batch, generator=generator)["loss"]
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        ema.step(trainable)
+        return loss.detach()
+
+    return step, optimizer
+
+
+def _clock(kind: str) -> Callable[[], float]:
+    return time.process_time if kind == "cpu" else time.perf_counter
+
+
+def _median_s(fn, repeats: int, clock: Callable[[], float], warmup: int = 2) -> float:
     for _ in range(warmup):
         fn()
     times = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
     return statistics.median(times)
+
+
+def _component_step(module: torch.nn.Module, args: tuple, kwargs: dict) -> Callable[[], None]:
+    """Forward+backward of one module alone on the inputs it saw in a step (inputs that carried a
+    gradient carry one again; every output gets a gradient of ones)."""
+    def run() -> None:
+        inputs = [a.detach().requires_grad_(a.requires_grad) if isinstance(a, torch.Tensor) and a.is_floating_point()
+                  else a for a in args]
+        outs = module(*inputs, **kwargs)
+        outs = [o for o in (outs if isinstance(outs, tuple) else (outs,)) if o.requires_grad]
+        torch.autograd.backward(outs, [torch.ones_like(o) for o in outs])
+        module.zero_grad(set_to_none=True)
+
+    return run
+
+
+def breakdown(policy: DifNavPolicy, step: Callable[[], torch.Tensor], optimizer: torch.optim.Optimizer,
+              step_s: float, repeats: int, clock: Callable[[], float]) -> list[tuple[str, float]]:
+    """[(component, seconds)] of one step; 'rest' is the step's time minus the components'."""
+    se = policy.state_encoder
+    parts: dict[str, list[torch.nn.Module]] = {
+        "depth CNN": [se.depth_cnn] if se.depth_cnn is not None else [],
+        "rgb/depth/heading projections": [se.rgb_proj, se.depth_proj, se.angle_proj],
+        "panorama transformer": [se.panorama_encoder],
+        "instruction encoder": [se.instruction_encoder],
+        "cross-modal layers": list(se.cross_layers),
+        "action head (U-Net)": [getattr(policy.action_head, "noise_pred_net", policy.action_head)],
+        "distance head": [policy.distance_head],
+    }
+    seen: dict[torch.nn.Module, tuple[tuple, dict]] = {}
+    hooks = [m.register_forward_pre_hook(lambda mod, args, kwargs: seen.setdefault(mod, (args, kwargs)),
+                                         with_kwargs=True)
+             for modules in parts.values() for m in modules]
+    try:
+        step()
+    finally:
+        for h in hooks:
+            h.remove()
+    adamw = _median_s(optimizer.step, repeats, clock)  # while the step's gradients are there
+    out = []
+    for name, modules in parts.items():
+        runs = [_component_step(m, *seen[m]) for m in modules if m in seen]
+        if runs:
+            out.append((name, sum(_median_s(r, repeats, clock) for r in runs)))
+    out.append(("AdamW", adamw))
+    # Negative when the components alone, cache-cold, take longer than inside the step.
+    out.append(("rest (glue, losses, autograd)", step_s - sum(s for _, s in out)))
+    return out
+
+
+class Bench:
+    """One policy, batch and step of the config, built once and timed as often as asked."""
+
+    def __init__(self, config_spec: str | None, batch_size: int, threads: int, clock_kind: str,
+                 reference: bool):
+        torch.set_num_threads(threads)
+        if reference:
+            use_reference_implementation()
+        else:
+            keep_freed_memory()
+        config = load_config(config_spec or package_share_file("config/bundled.json"))
+        torch.manual_seed(0)
+        self.batch_size = batch_size
+        self.policy = DifNavPolicy(config).train()
+        self.policy.fit_action_stats(torch.tensor([[[-0.6, -0.6]], [[0.6, 0.6]]]))
+        generator = torch.Generator().manual_seed(0)
+        batch = random_batch(self.policy, batch_size, generator)
+        self.step, self.optimizer = make_step(self.policy, batch, generator, reference=reference)
+        self.clock = _clock(clock_kind)
+
+    def seconds(self, repeats: int) -> float:
+        """Median seconds per step."""
+        return _median_s(self.step, repeats, self.clock)
+
+    def breakdown(self, step_s: float, repeats: int) -> list[tuple[str, float]]:
+        return breakdown(self.policy, self.step, self.optimizer, step_s, repeats, self.clock)
+
+
+def _reference_in_child(args) -> float:
+    """Median seconds per step of the previous implementation, in a fresh process."""
+    cmd = [sys.executable, "-m", "difnav_policy.bench_training", "--batch-size", str(args.batch_size),
+           "--threads", str(args.threads), "--repeats", str(args.repeats), "--clock", args.clock,
+           "--no-breakdown", "--implementation", "reference", "--json"]
+    if args.config:
+        cmd += ["--config", args.config]
+    out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+    return float(json.loads(out.strip().splitlines()[-1])["seconds"])
 
 
 def main(argv=None) -> int:
@@ -62,36 +211,41 @@ def main(argv=None) -> int:
     parser.add_argument("--config", default=None, help="cpu | paper | a DifNavConfig JSON (default config/bundled.json)")
     parser.add_argument("--batch-size", type=int, default=64)
     parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--repeats", type=int, default=10)
+    parser.add_argument("--repeats", type=int, default=10, help="timed steps per measurement (median)")
+    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                        help="wall time (default) or this process's CPU time")
+    parser.add_argument("--reference", action="store_true",
+                        help="also time the previous implementation (each time in a fresh child process, "
+                             "alternating with this one's measurements) and print the ratio")
+    parser.add_argument("--rounds", type=int, default=1,
+                        help="with --reference: alternate reference and optimised measurements this often")
+    parser.add_argument("--no-breakdown", action="store_true", help="skip the per-component breakdown")
+    parser.add_argument("--implementation", choices=("optimised", "reference"), default="optimised",
+                        help=argparse.SUPPRESS)
+    parser.add_argument("--json", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    torch.set_num_threads(args.threads)
-    config = load_config(args.config or package_share_file("config/bundled.json"))
-    policy = DifNavPolicy(config).train()
-    policy.fit_action_stats(torch.tensor([[[-0.6, -0.6]], [[0.6, 0.6]]]))
-    generator = torch.Generator().manual_seed(0)
-    batch = random_batch(policy, args.batch_size, generator)
-    trainable = [p for p in policy.parameters() if p.requires_grad]
-    optimizer = torch.optim.AdamW(trainable, lr=1e-4)
 
-    def step():
-        loss = policy.compute_loss(batch, generator=generator)["loss"]
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        optimizer.step()
-
-    seconds = _median_s(step, args.repeats)
-    line = (f"{args.config or 'bundled.json'}: batch {args.batch_size}, {args.threads} threads: "
-            f"{seconds * 1000:.0f} ms per step, {args.batch_size / seconds:.0f} samples/s")
-    cnn = policy.state_encoder.depth_cnn
-    if cnn is not None:
-        depth = batch["pano_depth"].flatten(0, 2)
-
-        def depth_step():
-            cnn(depth).sum().backward()
-
-        cnn_seconds = _median_s(depth_step, args.repeats)
-        line += f"; depth CNN forward+backward {cnn_seconds * 1000:.0f} ms ({100 * cnn_seconds / seconds:.0f} %)"
-    print(line)
+    bench = Bench(args.config, args.batch_size, args.threads, args.clock, args.implementation == "reference")
+    ours, theirs = [], []
+    for _ in range(max(1, args.rounds) if args.reference else 1):
+        if args.reference and args.implementation == "optimised":
+            theirs.append(_reference_in_child(args))
+        ours.append(bench.seconds(args.repeats))
+    seconds = statistics.median(ours)
+    if args.json:
+        print(json.dumps({"seconds": seconds, "samples_per_s": args.batch_size / seconds}))
+        return 0
+    unit = "CPU ms" if args.clock == "cpu" else "ms"
+    print(f"{args.config or 'bundled.json'}: batch {args.batch_size}, {args.threads} threads: "
+          f"{seconds * 1000:.0f} {unit} per step, {args.batch_size / seconds:.0f} samples/s ({args.implementation})")
+    if theirs:
+        ref = statistics.median(theirs)
+        print(f"reference (previous implementation): {ref * 1000:.0f} {unit} per step, "
+              f"{args.batch_size / ref:.0f} samples/s; speed-up x{ref / seconds:.2f}"
+              + (f" (medians of {len(theirs)} alternating rounds)" if len(theirs) > 1 else ""))
+    if not args.no_breakdown:
+        for part, part_s in bench.breakdown(seconds, max(3, args.repeats // 2)):
+            print(f"  {part:32s} {part_s * 1000:7.1f} {unit}  {100 * part_s / seconds:5.1f} %")
     return 0
 
 

@@ -76,6 +76,13 @@ class DifNavConfig:
             policy that separates control from language grounding (a point-goal policy that fails
             points at the motion, the labels or the training, not language). Such a checkpoint
             needs the episode's goal, so only in-process evaluation can run it.
+        detach_history_panoramas: Training speed, not in the paper: encode the past panoramas
+            (depth CNN and panorama transformer) without gradient, so their trajectory tokens are
+            constants of the backward pass and only the current panorama trains the panorama
+            encoders. About 1.25x more training samples/s at the bundled sizes on CPU (the past
+            panoramas are 3/4 of the panorama work; their forward, dropout included, remains); the
+            cost: the encoders never learn what makes a past view useful as history. Acting
+            computes no gradient, so it runs exactly as without the flag.
         action_head: "diffusion" (DifNav), "regression" (MLP to the waypoint, MSE) or "discrete"
             (the CMA-style STOP / FORWARD / TURN_LEFT / TURN_RIGHT classifier).
         horizon: Waypoints predicted per decision, each (dx forward, dy left) [m] in the agent
@@ -162,6 +169,7 @@ class DifNavConfig:
     max_step_embedding: int = 100
     episode_progress: bool = False
     privileged_goal: bool = False
+    detach_history_panoramas: bool = False
 
     # Action head.
     action_head: str = "diffusion"

@@ -13,6 +13,8 @@ S_t = the output of the current point's trajectory token (after a final LayerNor
 With config.episode_progress (not in the paper) the current token also gets
 LN(W_p [decisions / 75, path / 30 m]) of the whole episode so far. With config.privileged_goal
 (a diagnosis control, not DifNav) it gets LN(W_g [goal forward, left, distance] / 10 m).
+With config.detach_history_panoramas (training speed, not in the paper) the past panoramas are
+encoded without gradient during training.
 """
 
 from __future__ import annotations
@@ -129,6 +131,32 @@ class StateEncoder(nn.Module):
             return x
         return self.instruction_encoder(x, src_key_padding_mask=~mask)
 
+    def _panoramas(self, rgb: torch.Tensor, depth: torch.Tensor, headings: torch.Tensor,
+                   valid: torch.Tensor) -> torch.Tensor:
+        """O' [B, slots, V, D] of the current and the valid past panoramas (zeros elsewhere): only
+        those go through the panorama encoder. When every slot is valid (most training samples),
+        the batch is encoded in place, without the gather and the scatter back."""
+        b, slots, v = rgb.shape[:3]
+        flat_rgb = rgb.reshape(b * slots, *rgb.shape[2:]).float()
+        flat_depth = depth.reshape(b * slots, *depth.shape[2:]).float()
+        heads = headings[:, None].expand(b, slots, -1).reshape(b * slots, -1)
+        if bool(valid.all()):
+            return self.encode_panoramas(flat_rgb, flat_depth, heads).view(b, slots, v, -1)
+        idx = valid.flatten().nonzero().squeeze(-1)
+        if idx.numel() == 0:  # no past point at all (detach_history_panoramas' past slots only)
+            return flat_rgb.new_zeros(b, slots, v, self.config.hidden_size)
+        enc = self.encode_panoramas(flat_rgb[idx], flat_depth[idx], heads[idx])
+        return enc.new_zeros(b * slots, *enc.shape[1:]).index_copy(0, idx, enc).view(b, slots, *enc.shape[1:])
+
+    def _panoramas_detached_history(self, rgb: torch.Tensor, depth: torch.Tensor, headings: torch.Tensor,
+                                    hist_mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """config.detach_history_panoramas: O'_t [B, V, D] with gradient, and Avg(O') [B, slots, D]
+        whose past entries are computed without gradient (zeros for missing past points)."""
+        pano_now = self.encode_panoramas(rgb[:, 0].float(), depth[:, 0].float(), headings)
+        with torch.no_grad():
+            past = self._panoramas(rgb[:, 1:], depth[:, 1:], headings, hist_mask).mean(dim=2)
+        return pano_now, torch.cat([pano_now.mean(dim=1, keepdim=True), past], dim=1)
+
     def forward(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         """S_t [B, D] from the feature batch (see DifNavPolicy.compute_loss for the keys)."""
         rgb = batch["pano_rgb"]
@@ -145,16 +173,13 @@ class StateEncoder(nn.Module):
         if headings.shape != (b, rgb.shape[2]):
             raise ValueError(f"headings must be [{b}, {rgb.shape[2]}], got {tuple(headings.shape)}")
 
-        # Only the current and the valid past panoramas go through the panorama encoder.
         valid = torch.cat([torch.ones(b, 1, dtype=torch.bool, device=rgb.device), hist_mask], dim=1)
-        idx = valid.flatten().nonzero().squeeze(-1)
-        heads = headings[:, None].expand(b, slots, -1).reshape(b * slots, -1)
-        flat_rgb = rgb.reshape(b * slots, *rgb.shape[2:]).float()
-        flat_depth = depth.reshape(b * slots, *depth.shape[2:]).float()
-        enc = self.encode_panoramas(flat_rgb[idx], flat_depth[idx], heads[idx])
-        pano_all = enc.new_zeros(b * slots, *enc.shape[1:]).index_copy(0, idx, enc).view(b, slots, *enc.shape[1:])
-        pano_now = pano_all[:, 0]
-        pooled = pano_all.mean(dim=2)
+        if self.config.detach_history_panoramas and self.training and torch.is_grad_enabled() and h:
+            pano_now, pooled = self._panoramas_detached_history(rgb, depth, headings, hist_mask)
+        else:
+            pano_all = self._panoramas(rgb, depth, headings, valid)
+            pano_now = pano_all[:, 0]
+            pooled = pano_all.mean(dim=2)
 
         current_geom = geom.new_tensor([0.0, 0.0, 1.0, 0.0, 0.0]).expand(b, 1, -1)
         all_geom = torch.cat([current_geom, geom], dim=1)

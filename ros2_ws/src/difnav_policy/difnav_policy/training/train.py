@@ -1,8 +1,9 @@
 """Train the DifNav policy from episode bags: `ros2 run difnav_policy train --bags DIR --out CKPT.pt`.
 
 Pipeline: episode bags (mcap or sqlite3) -> records -> labelled samples -> frozen features, cached
-on disk per bag -> AdamW with a cosine schedule and warmup, an EMA of the trainable weights
-(diffusers EMAModel, power 0.75 as NoMaD) -> checkpoint with the EMA weights. The checkpoint's
+on disk per bag -> AdamW (the fused kernel) with a cosine schedule and warmup, an EMA of the
+trainable weights (diffusers EMAModel, power 0.75 as NoMaD, foreach) -> checkpoint with the EMA
+weights. On CPU the heap keeps freed memory for the next step (keep_freed_memory). The checkpoint's
 `extra["train_state"]` keeps the raw weights, optimizer, scheduler, EMA and step for --resume.
 Runs under torchrun: with WORLD_SIZE > 1 every rank trains its DistributedSampler share and only
 rank 0 writes checkpoints and logs. The training settings (length, optimizer, device, ...) are one
@@ -36,6 +37,52 @@ from .config import TrainConfig, add_train_arguments, train_config_from_args
 log = logging.getLogger(__name__)
 
 EMA_POWER = 0.75
+# glibc mallopt parameters (malloc.h): M_TRIM_THRESHOLD, M_MMAP_THRESHOLD.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_KEEP_FREED_BYTES = 1 << 30
+
+
+def keep_freed_memory() -> bool:
+    """Let the C heap keep freed memory for reuse (glibc mallopt: blocks up to 1 GiB come from the
+    heap, which is not trimmed below 1 GiB of free space). A CPU training step frees and
+    re-allocates ~150 MB of activations; by default glibc maps such blocks fresh every time, and
+    the page faults (~35k per bundled step) cost ~15 % of the step. Only memory management
+    changes: the process's resident memory stays near its peak instead of shrinking between
+    steps. Process-wide and permanent. Returns whether it applied (glibc only)."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    return bool(mallopt(_M_MMAP_THRESHOLD, _KEEP_FREED_BYTES)) and bool(mallopt(_M_TRIM_THRESHOLD, _KEEP_FREED_BYTES))
+
+
+def make_optimizer(params: Sequence[torch.Tensor], lr: float, weight_decay: float) -> torch.optim.AdamW:
+    """train's AdamW with the fused kernel (one call for every parameter: 4-5x faster than the
+    per-parameter loop on CPU, the same update up to float rounding) where torch has one for these
+    parameters' device, else the foreach kernel."""
+    params = list(params)
+    try:
+        return torch.optim.AdamW(params, lr=lr, weight_decay=weight_decay, fused=True)
+    except RuntimeError:
+        return torch.optim.AdamW(params, lr=lr, weight_decay=weight_decay, foreach=True)
+
+
+def load_optimizer_state(optimizer: torch.optim.Optimizer, state: dict) -> None:
+    """optimizer.load_state_dict, keeping the optimizer's kernel flags: a state saved by an older
+    run carries its own (the per-parameter loop), which load_state_dict would restore."""
+    flags = {k: optimizer.param_groups[0].get(k) for k in ("foreach", "fused")}
+    optimizer.load_state_dict(state)
+    for group in optimizer.param_groups:
+        group.update(flags)
+        if flags["fused"]:
+            for p in group["params"]:  # the fused kernel wants its step counts on the device
+                st = optimizer.state.get(p)
+                if st and isinstance(st.get("step"), torch.Tensor):
+                    st["step"] = st["step"].to(device=p.device, dtype=torch.float32)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -252,13 +299,13 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
         warmup_steps = min(500, total_steps // 10)
 
     trainable = [p for p in policy.parameters() if p.requires_grad]
-    optimizer = torch.optim.AdamW(trainable, lr=settings.lr, weight_decay=settings.weight_decay)
+    optimizer = make_optimizer(trainable, settings.lr, settings.weight_decay)
     scheduler = get_cosine_schedule_with_warmup(optimizer, warmup_steps, total_steps)
-    ema = EMAModel(trainable, power=EMA_POWER, use_ema_warmup=True)
+    ema = EMAModel(trainable, power=EMA_POWER, use_ema_warmup=True, foreach=True)
     step = 0
     history: list[dict] = []
     if resume_state is not None:
-        optimizer.load_state_dict(resume_state["optimizer"])
+        load_optimizer_state(optimizer, resume_state["optimizer"])
         scheduler.load_state_dict(resume_state["scheduler"])
         ema.load_state_dict(resume_state["ema"])
         step = int(resume_state["step"])
@@ -310,6 +357,8 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
             ema.restore(trainable)
 
     start_step = step
+    if dev.type == "cpu":
+        keep_freed_memory()  # after the data is loaded: only the steps' activations stay cached
     policy.train()
     bar = tqdm(total=total_steps, initial=step, disable=not settings.progress or rank != 0,
                desc="train", dynamic_ncols=True)
