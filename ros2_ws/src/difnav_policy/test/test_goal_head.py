@@ -118,3 +118,19 @@ def test_training_logs_the_goal_loss_and_its_held_out_bearing(bag_dir, cache_dir
     monkeypatch.setenv("DIFNAV_FEATURE_CACHE", str(cache_dir))
     assert validation.main(["--checkpoint", str(out), "--bags", str(bag_dir)]) == 0
     assert "| goal head bearing error, first [deg] |" in capsys.readouterr().out
+
+
+def test_panorama_instruction_attention_lets_the_views_read_the_words():
+    from difnav_policy.model.state_encoder import CrossModalLayer
+
+    plain = tiny_policy()
+    assert all(layer.pano_cross is None for layer in plain.state_encoder.cross_layers)
+    policy = tiny_policy(panorama_instruction_attention=True)
+    assert all(isinstance(layer, CrossModalLayer) and layer.pano_cross is not None
+               for layer in policy.state_encoder.cross_layers)
+    batch = goal_batch()
+    policy.zero_grad()
+    policy.compute_loss(batch, generator=torch.Generator().manual_seed(0))["loss"].backward()
+    assert policy.state_encoder.cross_layers[0].pano_cross.in_proj_weight.grad.abs().sum() > 0
+    # the paper's model keeps its state_dict (bundled checkpoints load)
+    assert not any("pano_cross" in k for k in plain.state_dict())

@@ -58,6 +58,11 @@ class DifNavConfig:
         panorama_layers: Transformer layers over the views of one panorama.
         cross_modal_layers: Layers of trajectory-to-instruction cross-attention followed by
             self-attention over [panorama; trajectory].
+        panorama_instruction_attention: Not in the paper: in every cross-modal layer the
+            panorama's view tokens also cross-attend to the instruction (as the trajectory tokens
+            do) before the self-attention, so each view can compare itself with the words (the
+            views' features tell the objects apart; the paper's views meet the instruction only
+            through the trajectory tokens). Default off: the paper's layers.
         dropout: Dropout probability in the transformer layers and on the panorama and
             instruction embeddings (training only).
         history_len: Past decision points in the trajectory tokens (paper: 3).
@@ -162,6 +167,7 @@ class DifNavConfig:
     num_heads: int = 4
     panorama_layers: int = 2
     cross_modal_layers: int = 2
+    panorama_instruction_attention: bool = False
     dropout: float = 0.1
     history_len: int = 3
     history_form: str = "latest"

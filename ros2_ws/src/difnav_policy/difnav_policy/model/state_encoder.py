@@ -51,7 +51,8 @@ class LinearLN(nn.Module):
 
 
 class CrossModalLayer(nn.Module):
-    """Trajectory tokens attend to the instruction, then self-attention over [panorama; trajectory]."""
+    """Trajectory tokens (and, with config.panorama_instruction_attention, the view tokens) attend
+    to the instruction, then self-attention over [panorama; trajectory]."""
 
     def __init__(self, config: DifNavConfig):
         super().__init__()
@@ -61,11 +62,18 @@ class CrossModalLayer(nn.Module):
         self.cross = nn.MultiheadAttention(d, config.num_heads, dropout=config.dropout, batch_first=True)
         self.drop = nn.Dropout(config.dropout)
         self.self_layer = _encoder_layer(config)
+        self.pano_cross = None
+        if config.panorama_instruction_attention:
+            self.pano_norm_q = nn.LayerNorm(d)
+            self.pano_cross = nn.MultiheadAttention(d, config.num_heads, dropout=config.dropout, batch_first=True)
 
     def forward(self, pano, traj, traj_pad, instr, instr_pad):
         kv = self.norm_kv(instr)
         attn, _ = self.cross(self.norm_q(traj), kv, kv, key_padding_mask=instr_pad, need_weights=False)
         traj = traj + self.drop(attn)
+        if self.pano_cross is not None:
+            attn, _ = self.pano_cross(self.pano_norm_q(pano), kv, kv, key_padding_mask=instr_pad, need_weights=False)
+            pano = pano + self.drop(attn)
         x = torch.cat([pano, traj], dim=1)
         pad = torch.cat([torch.zeros_like(pano[..., 0], dtype=torch.bool), traj_pad], dim=1)
         x = self.self_layer(x, src_key_padding_mask=pad)
