@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Session 5's runs as run (2026-12-16), in process: the default dataset's clean + DART expert
+# demonstrations, then E1b (config/bundled.json), E5 (+ goal_auxiliary_weight 0.5) and E6
+# (E5 + panorama_instruction_attention), 2000 x 64 each, their whole-split evaluations and
+# grounding tables. About 3 CPU hours on 2 cores when run alone; each step skips what it finds
+# done. Results: docs/experiments.md (session 5). Usage: scripts/recipe_goal_aux.sh [OUT]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+. ./env.sh
+export OMP_NUM_THREADS=1
+out=${1:-runs/q}
+collect() { python -m difnav_policy.evaluation.in_process collect "$@"; }
+[ -d data/default ] || ros2 run difnav_sim make_dataset --no-progress
+[ -f "$out/bags/expert/collect_summary.json" ] || collect --split train --out "$out/bags/expert"
+[ -f "$out/bags/dart1/collect_summary.json" ] || collect --split train --dart-noise-deg 25 --seed 1 --out "$out/bags/dart1"
+[ -f "$out/bags/val_seen_expert/collect_summary.json" ] || collect --split val_seen --out "$out/bags/val_seen_expert"
+bundled=ros2_ws/src/difnav_policy/config/bundled.json
+python -m difnav_policy.data.features --config "$bundled" "$out/bags/expert" "$out/bags/dart1" "$out/bags/val_seen_expert"
+mkdir -p "$out/configs"
+python - "$bundled" "$out/configs" <<'PY'
+import json, sys
+base = json.load(open(sys.argv[1]))
+json.dump({**base, "goal_auxiliary_weight": 0.5}, open(f"{sys.argv[2]}/goal_aux.json", "w"), indent=1)
+json.dump({**base, "goal_auxiliary_weight": 0.5, "panorama_instruction_attention": True},
+          open(f"{sys.argv[2]}/goal_aux_pano_attn.json", "w"), indent=1)
+PY
+for run in "e1b_lang $bundled" "e5_goal $out/configs/goal_aux.json" "e6_goal_pano $out/configs/goal_aux_pano_attn.json"; do
+  set -- $run
+  ros2 run difnav_policy train --bags "$out/bags/expert" "$out/bags/dart1" --val-bags "$out/bags/val_seen_expert" \
+    --config "$2" --steps 2000 --batch-size 64 --lr 5e-4 --num-threads 2 --checkpoint-every 250 --val-every 250 \
+    --resume --out "$out/$1.pt"
+  for split in val_seen val_unseen; do
+    python -m difnav_policy.evaluation.in_process eval --checkpoint "$out/$1.pt" --split $split --out "$out/eval_$1_$split"
+  done
+  python -m difnav_policy.training.validation --checkpoint "$out/$1.pt" --bags "$out/bags/val_seen_expert" | tee "$out/ground_$1.md"
+done
+python scripts/probe_views.py --train "$out/bags/expert" --test "$out/bags/val_seen_expert" | tee "$out/probe_views.md"
