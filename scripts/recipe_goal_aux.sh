@@ -9,11 +9,7 @@ cd "$(dirname "$0")/.."
 . ./env.sh
 export OMP_NUM_THREADS=1
 out=${1:-runs/q}
-collect() { python -m difnav_policy.evaluation.in_process collect "$@"; }
-[ -d data/default ] || ros2 run difnav_sim make_dataset --no-progress
-[ -f "$out/bags/expert/collect_summary.json" ] || collect --split train --out "$out/bags/expert"
-[ -f "$out/bags/dart1/collect_summary.json" ] || collect --split train --dart-noise-deg 25 --seed 1 --out "$out/bags/dart1"
-[ -f "$out/bags/val_seen_expert/collect_summary.json" ] || collect --split val_seen --out "$out/bags/val_seen_expert"
+scripts/collect_demos.sh "$out"
 bundled=ros2_ws/src/difnav_policy/config/bundled.json
 python -m difnav_policy.data.features --config "$bundled" "$out/bags/expert" "$out/bags/dart1" "$out/bags/val_seen_expert"
 mkdir -p "$out/configs"
