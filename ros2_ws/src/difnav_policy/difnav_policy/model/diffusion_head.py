@@ -2,6 +2,12 @@
 
 The network (ConditionalUnet1D) is separate from the scheduler. Actions are in the normalised
 space [-1, 1] (clip_sample keeps samples there); un-normalising is the policy's job.
+
+Sampling has two paths with the same draws from the generator. The reference: the U-Net module
+and diffusers' scheduler, the definition. The fast one (set_fast_network with a
+DenseConditionalUnet1D, see DifNavPolicy.optimize_for_inference): the dense U-Net copy and a
+precomputed step plan (sampler.py), all samples of a decision in one batch per step; the same
+samples up to float rounding (the same draws from the generator), several times faster on CPU.
 """
 
 from __future__ import annotations
@@ -12,6 +18,8 @@ import torch.nn.functional as F
 from diffusers import DDIMScheduler, DDPMScheduler
 
 from .config import SAMPLE_SELECTIONS, DifNavConfig
+from .fast_unet import DenseConditionalUnet1D
+from .sampler import make_step_plan, sample_actions
 from .unet import ConditionalUnet1D
 
 
@@ -56,6 +64,7 @@ class DiffusionHead(nn.Module):
         self.num_train_timesteps = num_train_timesteps
         self.num_inference_steps = num_inference_steps
         self.__dict__["_fast_net"] = None
+        self.__dict__["_step_plan"] = None
 
     @classmethod
     def from_config(cls, config: DifNavConfig) -> "DiffusionHead":
@@ -85,21 +94,51 @@ class DiffusionHead(nn.Module):
         return F.mse_loss(pred, noise)
 
     def set_fast_network(self, net) -> None:
-        """A traced, frozen copy of noise_pred_net for inference (None: use the module). Kept out
-        of the module tree so it never enters state_dict or the optimiser."""
+        """An inference copy of noise_pred_net (None: use the module). A DenseConditionalUnet1D
+        samples through the step plan; any other module (e.g. a traced U-Net) replaces the module
+        in the scheduler loop. Kept out of the module tree so it never enters state_dict or the
+        optimiser."""
         self.__dict__["_fast_net"] = net
+        self.__dict__["_step_plan"] = None
+
+    def build_fast_network(self) -> DenseConditionalUnet1D:
+        return DenseConditionalUnet1D(self.noise_pred_net, self.horizon)
+
+    def _plan(self):
+        """The step plan of the sampler (None when the scheduler has options it lacks)."""
+        key = self.num_inference_steps
+        cached = self._step_plan
+        if cached is None or cached[0] != key:
+            try:
+                plan = make_step_plan(self.sampler, self.num_inference_steps)
+            except NotImplementedError:
+                plan = None
+            cached = (key, plan)
+            self.__dict__["_step_plan"] = cached
+        return cached[1]
 
     @torch.no_grad()
-    def sample(self, cond: torch.Tensor, num_samples: int, generator: torch.Generator | None = None) -> torch.Tensor:
-        """num_samples action sequences per condition in one batch: [B, N, horizon, action_dim]."""
+    def sample(self, cond: torch.Tensor, num_samples: int, generator: torch.Generator | None = None,
+               reference: bool = False) -> torch.Tensor:
+        """num_samples action sequences per condition in one batch: [B, N, horizon, action_dim].
+        reference: the U-Net module and diffusers' scheduler, whatever fast network is set."""
         if num_samples < 1:
             raise ValueError(f"num_samples must be >= 1, got {num_samples}")
+        fast = None if (reference or self.training) else self._fast_net
+        if isinstance(fast, DenseConditionalUnet1D):
+            if fast.is_stale():  # the weights changed (load_state_dict, .to(device)): copy them again
+                fast = self.build_fast_network()
+                self.set_fast_network(fast)
+            plan = self._plan()
+            if plan is not None:
+                return sample_actions(fast, plan, cond, num_samples, self.horizon, self.action_dim, generator)
+            fast = None
         b = cond.shape[0]
         cond_rep = cond.repeat_interleave(num_samples, dim=0)
         x = torch.randn((b * num_samples, self.horizon, self.action_dim), generator=generator, device=cond.device)
         self.sampler.set_timesteps(self.num_inference_steps, device=cond.device)
         x = x * self.sampler.init_noise_sigma
-        net = self._fast_net if (self._fast_net is not None and not self.training) else self.noise_pred_net
+        net = self.noise_pred_net if fast is None else fast
         for t in self.sampler.timesteps:
             steps = t.expand(x.shape[0]).to(cond.device)
             eps = net(x, steps, cond_rep)

@@ -15,6 +15,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from .config import DifNavConfig
+from .fast_efficientnet import FusedEfficientNetLite0, fused_convolutions_available
 
 MINILM_DIM = 384
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -87,14 +88,24 @@ class EfficientNetLite0Encoder(FrozenModule):
         self.__dict__["_traced"] = None
         self.__dict__["_pooled"] = _PooledFeatures(self.net).eval()
 
-    def enable_jit(self, enabled: bool = True) -> None:
-        """Run a traced, frozen graph (batch norms folded into the convolutions): about 1.3x
-        faster on CPU than eager mode once warm; tracing and warming cost a few seconds."""
+    def enable_jit(self, enabled: bool = True, reference: bool = False) -> None:
+        """Run an inference graph with the batch norms folded into the convolutions. On CPU: the
+        fused oneDNN convolutions of fast_efficientnet (ReLU6 and skip additions fused, about
+        1.6x faster than the traced graph, bit-identical to it). reference=True, another device
+        or a build without oneDNN: the traced, frozen graph (about 1.3x faster than eager mode
+        once warm; tracing and warming cost a few seconds)."""
         self.__dict__["_use_jit"] = enabled
+        self.__dict__["_jit_reference"] = reference
 
     def _features(self, x: torch.Tensor) -> torch.Tensor:
         if not self.__dict__.get("_use_jit", False):
             return self._pooled(x)
+        if not self.__dict__.get("_jit_reference", False) and x.device.type == "cpu" and fused_convolutions_available():
+            fused = self.__dict__.get("_fused")
+            if fused is None:
+                fused = FusedEfficientNetLite0(self.net)
+                self.__dict__["_fused"] = fused
+            return fused(x)
         traced = self._traced
         if traced is None or self.__dict__.get("_traced_device") != x.device:
             with torch.no_grad():

@@ -227,14 +227,22 @@ class DifNavPolicy(nn.Module):
             self.action_head.set_fast_network(None)
         return super().train(mode)
 
-    def optimize_for_inference(self, example_batch_size: int = 8) -> None:
-        """Trace and freeze the U-Net for sampling (about 2x faster on CPU; undone by train())
-        and the EfficientNet encoder (frozen, so for good)."""
+    def optimize_for_inference(self, example_batch_size: int = 8, reference: bool = False) -> None:
+        """Inference copies for speed on CPU. The diffusion head samples through a dense copy of
+        the U-Net and a precomputed DDPM/DDIM step plan (fast_unet.py, sampler.py: the same
+        samples up to float rounding; undone by train()); EfficientNet runs fused oneDNN
+        convolutions (fast_efficientnet.py: bit-identical to the traced graph; the encoder is
+        frozen, so for good). reference=True: the previous optimisation instead (a traced, frozen
+        U-Net in diffusers' scheduler loop, about 2x faster than eager; the traced EfficientNet
+        graph), which bench_latency reports as "before"."""
         self.eval()
         rgb = self._frozen_encoder("rgb")
         if isinstance(rgb, EfficientNetLite0Encoder):
-            rgb.enable_jit(True)
+            rgb.enable_jit(True, reference=reference)
         if not isinstance(self.action_head, DiffusionHead):
+            return
+        if not reference:
+            self.action_head.set_fast_network(self.action_head.build_fast_network())
             return
         net = self.action_head.noise_pred_net
         x = torch.zeros(example_batch_size, self.config.horizon, 2, device=self.device)
