@@ -15,6 +15,7 @@ import rclpy
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image
@@ -29,6 +30,7 @@ from difnav_sim.observation import DEFAULT_SPEC, ObservationSpec
 from difnav_sim.tasks.env import EpisodeNotFoundError, InvalidGoalError, VLNCEEnv
 
 MAX_DECISIONS = 75
+RESULT_ACK_TIMEOUT_S = 2.0  # longest wait at shutdown for readers to acknowledge the last result
 
 
 def describe(text):
@@ -283,6 +285,9 @@ def main(argv=None):
         # After a signal the context is still valid: the running episode's result goes out.
         if node.running and rclpy.ok():
             node.finish("shutdown")
+            # The process exits next: let reliable readers acknowledge the result first, else
+            # DDS may drop it with the participant (seen under load).
+            node.result_pub.wait_for_all_acked(Duration(seconds=RESULT_ACK_TIMEOUT_S))
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
