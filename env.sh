@@ -45,5 +45,14 @@ if ! command -v ros2 >/dev/null 2>&1 || [ "$(command -v ros2)" = "$DIFNAV_ROOT/t
 fi
 
 export DIFNAV_DATA_DIR="${DIFNAV_DATA_DIR:-$DIFNAV_ROOT/data}"
+
+# Fast DDS transports sized for 1.4 MB panoramas (8 MB shared-memory segment, 4 MB UDP socket
+# buffers; see the file and README "Middleware"), unless the user chose a profile file already.
+# Fast DDS 2.x (Jazzy) reads FASTRTPS_DEFAULT_PROFILES_FILE, 3.x FASTDDS_DEFAULT_PROFILES_FILE.
+if [ -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" ] && [ -z "${FASTDDS_DEFAULT_PROFILES_FILE:-}" ] \
+   && [ -f "$DIFNAV_ROOT/ros2_ws/src/difnav_sim/config/fastdds_large_messages.xml" ]; then
+  export FASTRTPS_DEFAULT_PROFILES_FILE="$DIFNAV_ROOT/ros2_ws/src/difnav_sim/config/fastdds_large_messages.xml"
+  export FASTDDS_DEFAULT_PROFILES_FILE="$FASTRTPS_DEFAULT_PROFILES_FILE"
+fi
 if [ -n "$_difnav_nounset" ]; then set -u; fi
 unset _difnav_nounset

@@ -3,6 +3,10 @@
 Executables are resolved exactly as `ros2 run` does (ament index prefix + lib/PKG/EXE), so this
 works on a full ROS install and on the wheels-only setup alike. Each process gets its own
 process group and log file and is stopped with SIGTERM (Fast DDS cleans up /dev/shm then).
+
+A process in its own session is also in its own kernel autogroup, which the caller's nice value
+does not reach: on a shared machine set DIFNAV_AUTOGROUP_NICE (or Stack(autogroup_nice=N)) and
+every started process's autogroup gets that nice value (Linux; ignored where unavailable).
 """
 
 from __future__ import annotations
@@ -35,6 +39,37 @@ def ros_args(params: dict | None = None, remaps: dict | None = None) -> list[str
     return args
 
 
+def env_autogroup_nice() -> int | None:
+    value = os.environ.get("DIFNAV_AUTOGROUP_NICE", "").strip()
+    if not value:
+        return None
+    try:
+        return int(value)
+    except ValueError:
+        raise ValueError(f"DIFNAV_AUTOGROUP_NICE must be an integer, got {value!r}") from None
+
+
+def set_autogroup_nice(pid: int, nice: int) -> bool:
+    """Writes nice into /proc/<pid>/autogroup (the scheduling weight of the process's session
+    autogroup); False where that is not possible (no autogroups, not Linux, no permission)."""
+    try:
+        Path(f"/proc/{pid}/autogroup").write_text(f"{int(nice)}\n")
+        return True
+    except OSError:
+        return False
+
+
+def rss_mb(pid: int) -> float:
+    """Resident memory of a process [MB] (VmRSS of /proc/<pid>/status); NaN when unreadable."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    except (OSError, ValueError, IndexError):
+        pass
+    return float("nan")
+
+
 @dataclass
 class ManagedProcess:
     name: str
@@ -42,12 +77,22 @@ class ManagedProcess:
     log_path: Path
     process: subprocess.Popen | None = None
     restarts: int = 0
+    env: dict | None = None  # overrides of the environment (None as a value: unset)
+    autogroup_nice: int | None = None
     _log: object = field(default=None, repr=False)
 
     def start(self) -> "ManagedProcess":
         self._log = open(self.log_path, "a")
+        env = os.environ.copy()
+        for name, value in (self.env or {}).items():
+            if value is None:
+                env.pop(name, None)
+            else:
+                env[name] = str(value)
         self.process = subprocess.Popen(self.command, stdout=self._log, stderr=subprocess.STDOUT,
-                                        start_new_session=True, env=os.environ.copy())
+                                        start_new_session=True, env=env)
+        if self.autogroup_nice is not None:
+            set_autogroup_nice(self.process.pid, self.autogroup_nice)
         return self
 
     def alive(self) -> bool:
@@ -84,16 +129,25 @@ class ManagedProcess:
 class Stack:
     """A set of managed processes, stopped together (use as a context manager)."""
 
-    def __init__(self, log_dir: Path):
+    def __init__(self, log_dir: Path, autogroup_nice: int | None = None):
+        """autogroup_nice: see the module docstring (default: DIFNAV_AUTOGROUP_NICE, else none)."""
         self.log_dir = Path(log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.processes: dict[str, ManagedProcess] = {}
+        self.autogroup_nice = env_autogroup_nice() if autogroup_nice is None else autogroup_nice
 
     def start(self, name: str, package: str, executable: str, params=None, remaps=None,
-              extra_args=()) -> ManagedProcess:
+              extra_args=(), env=None) -> ManagedProcess:
+        """extra_args go before the parameters (e.g. another `--ros-args --log-level ... --`
+        block); env: overrides of the process's environment (None as a value unsets)."""
         command = [str(executable_path(package, executable)), *extra_args,
                    *ros_args(params, remaps)]
-        process = ManagedProcess(name, command, self.log_dir / f"{name}.log").start()
+        return self.start_command(name, command, env=env)
+
+    def start_command(self, name: str, command: list[str], env=None) -> ManagedProcess:
+        """Any command (e.g. a `python -m` helper) as a managed process of this stack."""
+        process = ManagedProcess(name, [str(c) for c in command], self.log_dir / f"{name}.log",
+                                 env=env, autogroup_nice=self.autogroup_nice).start()
         self.processes[name] = process
         return process
 

@@ -5,6 +5,13 @@ panorama (the newest only) and publishes /waypoint_goal (PoseStamped in the odom
 /stop (StopDecision, every decision) and /candidate_waypoints (every diffusion sample). A new
 instruction resets the history and starts a new episode; after a stop the node waits for the
 next instruction. All names are remappable. The decision logic is difnav_policy.agent.
+
+Panoramas and odometry are read with depth 1 (the sensor QoS too), and a decision runs on the
+newest panorama only, each once: a stream faster than the decisions is thinned, never queued
+(`python -m difnav_policy.graph.bench flood` measures it). With `--log-level navigator:=debug`
+every received panorama and every decision (the stamp and age of the panorama it used) is
+logged; on exit the node logs how many
+panoramas it received and how many decisions it made.
 """
 
 import sys
@@ -81,6 +88,8 @@ class NavigatorNode(Node):
         self.active = False
         self.instruction_time = None
         self.decisions = 0
+        self.decisions_total = 0
+        self.panoramas_received = 0
 
     # Callbacks only store the newest message; decide() runs when everything it needs is there.
     def on_instruction(self, msg: String):
@@ -116,6 +125,9 @@ class NavigatorNode(Node):
 
     def on_panorama(self, msg: Panorama):
         self.panorama = msg
+        self.panoramas_received += 1
+        self.get_logger().debug(f"panorama_trace stamp={msg.header.stamp.sec}."
+                                f"{msg.header.stamp.nanosec:09d} received={self.panoramas_received}")
         self.decide()
 
     def decide(self):
@@ -126,6 +138,7 @@ class NavigatorNode(Node):
                                 self.get_parameter("max_panorama_age").value)
         if stamp is None:
             return
+        age_s = (self.get_clock().now() - Time.from_msg(panorama.header.stamp)).nanoseconds / 1e9
         try:
             rgb, depth, headings, _ = panorama_to_arrays(panorama, self.agent.observation)
             pose = pose_from_odometry(self.odometry)
@@ -136,9 +149,16 @@ class NavigatorNode(Node):
             return
         self.gate.decided(stamp)
         self.decisions += 1
-        self.publish(decision, pose)
+        self.decisions_total += 1
+        self.publish(decision, pose, age_s)
+        # One line per decision, key=value (graph.bench parses it): which panorama, how old it
+        # was when the decision began, how long the decision took.
+        self.get_logger().debug(
+            f"decision_trace n={self.decisions_total} stamp={stamp[0]}.{stamp[1]:09d} "
+            f"age_ms={age_s * 1000:.1f} latency_ms={decision.latency_s * 1000:.1f} "
+            f"received={self.panoramas_received}")
 
-    def publish(self, decision, pose):
+    def publish(self, decision, pose, age_s: float = float("nan")):
         self.outputs.publish(pose, self.odometry.header.frame_id or "odom", decision.stop,
                              decision.waypoint_world, decision.samples_world,
                              decision.predicted_distance, decision.threshold, decision.heading_world)
@@ -149,11 +169,17 @@ class NavigatorNode(Node):
                                    f"{decision.threshold:.3f})")
         self.get_logger().info(
             f"decision {self.decisions}: {'STOP' if decision.stop else 'goal'} "
-            f"latency {decision.latency_s * 1000:.0f} ms", throttle_duration_sec=1.0)
+            f"latency {decision.latency_s * 1000:.0f} ms on a panorama {age_s * 1000:.0f} ms old",
+            throttle_duration_sec=1.0)
+
+
+def log_totals(node: NavigatorNode) -> None:
+    node.get_logger().info(f"totals: {node.panoramas_received} panoramas received, "
+                           f"{node.decisions_total} decisions")
 
 
 def main(argv=None):
-    return run_node(NavigatorNode, "navigator", (CheckpointError, ValueError))
+    return run_node(NavigatorNode, "navigator", (CheckpointError, ValueError), on_exit=log_totals)
 
 
 if __name__ == "__main__":
