@@ -2,42 +2,69 @@
 valid for it and for the cleanup (rclpy's own handlers invalidate it at once: "Failed to
 publish: publisher's context is invalid")."""
 
+import json
 import os
 import signal
+import subprocess
+import sys
 import time
 
 import pytest
-from rclpy.node import Node
-from std_msgs.msg import String
 
 from difnav_policy.nodes.outputs import run_node
 
 
+# The scenario runs in its own process: under heavy load rclpy once never fired the test node's
+# first timer (the whole suite then hung); a child can be timed out and run again.
+SIGNAL_DURING_CALLBACK = """
+import json, os, signal, sys, time
+from rclpy.node import Node
+from std_msgs.msg import String
+from difnav_policy.nodes.outputs import run_node
+
+signum = int(sys.argv[1])
+published = []
+before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+
+class Busy(Node):
+    def __init__(self):
+        super().__init__("run_node_test")
+        self.pub = self.create_publisher(String, "run_node_test", 10)
+        self.timer = self.create_timer(0.05, self.work)
+
+    def work(self):
+        self.destroy_timer(self.timer)
+        os.kill(os.getpid(), signum)
+        time.sleep(0.3)  # a decision or a render: the signal arrives meanwhile
+        self.pub.publish(String(data="callback"))
+        published.append("callback")
+
+def cleanup(node):
+    node.pub.publish(String(data="cleanup"))
+    published.append("cleanup")
+
+code = run_node(Busy, "test", on_exit=cleanup)
+restored = {s: signal.getsignal(s) for s in before} == before
+print(json.dumps({"code": code, "published": published, "restored": restored}))
+"""
+
+
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_during_a_callback_lets_it_and_the_cleanup_publish(signum):
-    published = []
-    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-
-    class Busy(Node):
-        def __init__(self):
-            super().__init__("run_node_test")
-            self.pub = self.create_publisher(String, "run_node_test", 10)
-            self.timer = self.create_timer(0.05, self.work)
-
-        def work(self):
-            self.destroy_timer(self.timer)
-            os.kill(os.getpid(), signum)
-            time.sleep(0.3)  # a decision or a render: the signal arrives meanwhile
-            self.pub.publish(String(data="callback"))
-            published.append("callback")
-
-    def cleanup(node):
-        node.pub.publish(String(data="cleanup"))
-        published.append("cleanup")
-
-    assert run_node(Busy, "test", on_exit=cleanup) == 0
-    assert published == ["callback", "cleanup"]
-    assert {s: signal.getsignal(s) for s in before} == before, "the handlers are restored"
+    for attempt in range(3):
+        try:
+            run = subprocess.run([sys.executable, "-c", SIGNAL_DURING_CALLBACK, str(int(signum))],
+                                 capture_output=True, text=True, timeout=60)
+            break
+        except subprocess.TimeoutExpired:
+            continue
+    else:
+        pytest.fail("the node's timer never fired in 3 tries of 60 s")
+    assert run.returncode == 0, run.stderr
+    result = json.loads(run.stdout.strip().splitlines()[-1])
+    assert result["code"] == 0
+    assert result["published"] == ["callback", "cleanup"]
+    assert result["restored"], "the handlers are restored"
 
 
 def test_a_signal_during_startup_exits_0():
