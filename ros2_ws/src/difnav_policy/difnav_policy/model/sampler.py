@@ -29,20 +29,33 @@ def _check_common(scheduler) -> None:
                                   f"{cfg.prediction_type!r}, thresholding={cfg.thresholding}")
 
 
-class DDPMStepPlan:
-    """DDPMScheduler.step (epsilon prediction, fixed_small variance, optional clipping of the
-    predicted x_0) for each of the scheduler's inference timesteps."""
+class _StepPlan:
+    """What both plans read from the scheduler: its inference timesteps, initial noise scale and
+    x_0 clipping; the subclass fills self.steps, one coefficient tuple per timestep."""
 
-    def __init__(self, scheduler: DDPMScheduler, num_inference_steps: int):
+    def __init__(self, scheduler, num_inference_steps: int):
         _check_common(scheduler)
-        if scheduler.config.variance_type != "fixed_small":
-            raise NotImplementedError(f"step plan needs variance_type 'fixed_small', got {scheduler.config.variance_type!r}")
         s = copy.deepcopy(scheduler)  # set_timesteps changes the scheduler's state
         s.set_timesteps(num_inference_steps)
         self.timesteps = s.timesteps.clone()
         self.init_noise_sigma = float(s.init_noise_sigma)
         self.clip = float(s.config.clip_sample_range) if s.config.clip_sample else None
         self.steps = []
+        self._scheduler = s
+
+    def __len__(self) -> int:
+        return len(self.steps)
+
+
+class DDPMStepPlan(_StepPlan):
+    """DDPMScheduler.step (epsilon prediction, fixed_small variance, optional clipping of the
+    predicted x_0) for each of the scheduler's inference timesteps."""
+
+    def __init__(self, scheduler: DDPMScheduler, num_inference_steps: int):
+        if scheduler.config.variance_type != "fixed_small":
+            raise NotImplementedError(f"step plan needs variance_type 'fixed_small', got {scheduler.config.variance_type!r}")
+        super().__init__(scheduler, num_inference_steps)
+        s = self._scheduler
         # The expressions of DDPMScheduler.step, on the same 0-d float32 tensors.
         for t in s.timesteps:
             prev_t = s.previous_timestep(t)
@@ -57,9 +70,6 @@ class DDPMStepPlan:
             std = s._get_variance(t) ** 0.5 if t > 0 else None
             self.steps.append((beta_prod_t ** (0.5), alpha_prod_t ** (0.5), x0_coeff, xt_coeff, std))
 
-    def __len__(self) -> int:
-        return len(self.steps)
-
     def step(self, k: int, eps: torch.Tensor, x: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
         """x_{t-1} from x_t and the predicted noise at the k-th timestep: DDPMScheduler.step's
         prev_sample, drawing its variance noise from generator exactly as it does."""
@@ -73,17 +83,12 @@ class DDPMStepPlan:
         return prev
 
 
-class DDIMStepPlan:
+class DDIMStepPlan(_StepPlan):
     """DDIMScheduler.step with eta 0 (deterministic, as DiffusionHead calls it)."""
 
     def __init__(self, scheduler: DDIMScheduler, num_inference_steps: int):
-        _check_common(scheduler)
-        s = copy.deepcopy(scheduler)
-        s.set_timesteps(num_inference_steps)
-        self.timesteps = s.timesteps.clone()
-        self.init_noise_sigma = float(s.init_noise_sigma)
-        self.clip = float(s.config.clip_sample_range) if s.config.clip_sample else None
-        self.steps = []
+        super().__init__(scheduler, num_inference_steps)
+        s = self._scheduler
         for t in s.timesteps:
             prev_t = t - s.config.num_train_timesteps // s.num_inference_steps
             alpha_prod_t = s.alphas_cumprod[t]
@@ -92,9 +97,6 @@ class DDIMStepPlan:
             std_dev_t = 0.0 * s._get_variance(t, prev_t) ** (0.5)
             direction = (1 - alpha_prod_t_prev - std_dev_t**2) ** (0.5)
             self.steps.append((beta_prod_t ** (0.5), alpha_prod_t ** (0.5), alpha_prod_t_prev ** (0.5), direction))
-
-    def __len__(self) -> int:
-        return len(self.steps)
 
     def step(self, k: int, eps: torch.Tensor, x: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
         sqrt_beta_prod, sqrt_alpha_prod, sqrt_alpha_prod_prev, direction = self.steps[k]
