@@ -241,3 +241,33 @@ def test_hard_decisions_can_be_drawn_more_often(bag_dir, cache_dir, tmp_path, ca
               progress=False, hard_decision_weight=4.0)
     assert any("hard decisions (first, turns)" in r.getMessage() for r in caplog.records)
     assert (tmp_path / "hard.pt").is_file()
+
+
+def test_frozen_depth_cnn_keeps_its_weights_and_encodes_the_views_once(bag_dir, cache_dir, tmp_path):
+    from difnav_policy.data.features import PackedSamples
+    from difnav_policy.training.train import load_training_data, train
+
+    base = train(small_config(), [bag_dir], tmp_path / "base.pt", steps=2, batch_size=4,
+                 cache_dir=cache_dir, progress=False)
+    with pytest.raises(ValueError, match="needs init or resume"):
+        train(small_config(), [bag_dir], tmp_path / "x.pt", steps=1, cache_dir=cache_dir,
+              progress=False, freeze_depth_cnn=True)
+    frozen = train(None, [bag_dir], tmp_path / "frozen.pt", init=base, steps=4, batch_size=4, lr=1e-2,
+                   cache_dir=cache_dir, progress=False, freeze_depth_cnn=True)
+    before, after = load_checkpoint(base)[0], load_checkpoint(frozen)[0]
+    for (name, old), new in zip(before.state_encoder.depth_cnn.state_dict().items(),
+                                after.state_encoder.depth_cnn.state_dict().values()):
+        assert torch.equal(old, new), name
+    assert not torch.equal(before.state_encoder.rgb_proj.linear.weight,
+                           after.state_encoder.rgb_proj.linear.weight)
+
+    # The encoded table gives the loss of the images through the CNN.
+    data = load_training_data(after, [bag_dir], cache_dir)
+    images, features = PackedSamples(data.dataset), PackedSamples(data.dataset)
+    features.encode_depth(after.state_encoder.depth_cnn)
+    with pytest.raises(ValueError, match="not preprocessed depth images"):
+        features.encode_depth(after.state_encoder.depth_cnn)
+    picks = list(range(len(images)))
+    a = fixed_noise_loss(after, images.batch(picks))
+    b = fixed_noise_loss(after, features.batch(picks))
+    assert a == pytest.approx(b, rel=1e-5)

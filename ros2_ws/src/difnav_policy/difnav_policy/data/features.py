@@ -274,6 +274,23 @@ class PackedSamples:
     def __len__(self) -> int:
         return int(self.index.shape[0])
 
+    @torch.no_grad()
+    def encode_depth(self, depth_cnn: torch.nn.Module, chunk: int = 4096) -> None:
+        """Replace the depth table's preprocessed images [N, V, 1, s, s] by depth_cnn's features
+        [N, V, D], for a training whose depth CNN is frozen (TrainConfig.freeze_depth_cnn): the
+        state encoder then takes the features as they are."""
+        images = self.tables["depth"]
+        if images.dim() != 5:
+            raise ValueError(f"the depth table holds {tuple(images.shape[2:])} per view, not "
+                             "preprocessed depth images (already encoded, or a frozen ResNet-50)")
+        was_training = depth_cnn.training
+        depth_cnn.eval()
+        n, v = images.shape[:2]
+        flat = images.reshape(n * v, *images.shape[2:])
+        out = torch.cat([depth_cnn(flat[i:i + chunk].float()) for i in range(0, n * v, chunk)])
+        depth_cnn.train(was_training)
+        self.tables["depth"] = out.view(n, v, -1)
+
     def batch(self, indices) -> dict[str, torch.Tensor]:
         indices = torch.as_tensor(indices, dtype=torch.long)
         out = {f"{self.PANORAMA_PREFIX}{key}": table[self.index[indices]] for key, table in self.tables.items()}

@@ -61,6 +61,13 @@ class TrainConfig:
             12 % of the samples, and there the instruction, not the history, tells the way.
             > 0; default 1.0: uniform sampling (each epoch a permutation); otherwise samples
             are drawn with replacement by weight, an "epoch" still being len(samples) samples.
+        freeze_depth_cnn: Keep the depth CNN's weights (from init or resume) fixed, as the paper
+            keeps its pre-trained depth encoder frozen. Every cached depth view is then encoded
+            once before the first step instead of in every step (the depth CNN is about a third
+            of a CPU training step). The checkpoint is unchanged in form: the agent still runs
+            the CNN on each panorama. Needs init or resume (a frozen random CNN is useless), the
+            depth encoder "cnn" and the packed batches (one process, num_workers 0). Default
+            False.
         seed: Seed of torch and numpy (rank r of torchrun uses seed + r) and of the sample
             order; >= 0. Same seed, data and settings: the same run on the same device. Default 0.
         device: Torch device, e.g. "cpu", "cuda", "cuda:1". Default None: "cuda" when available,
@@ -89,6 +96,7 @@ class TrainConfig:
     distance_loss_weight: float | None = None
     spacing: float | None = None
     hard_decision_weight: float = 1.0
+    freeze_depth_cnn: bool = False
     seed: int = 0
     device: str | None = None
     num_threads: int | None = None
@@ -128,6 +136,9 @@ class TrainConfig:
         _real(self, "distance_loss_weight", optional=True)
         _real(self, "spacing", positive=True, optional=True, unit=" m")
         _real(self, "hard_decision_weight", positive=True)
+        if not isinstance(self.freeze_depth_cnn, bool):
+            raise TrainConfigError(f"freeze_depth_cnn must be True or False, got "
+                                   f"{self.freeze_depth_cnn!r}", "freeze_depth_cnn")
         _integer(self, "seed", 0)
         if self.device is not None:
             import torch
@@ -201,6 +212,8 @@ _FLAGS: dict[str, tuple[dict[str, Any], str]] = {
     "spacing": ({"type": float}, "rescale expert offsets to this length [m] (default: as recorded)"),
     "hard_decision_weight": ({"type": float}, "draw first decisions and turns this many times more "
                                               "often than straight-on ones (default %(default)s)"),
+    "freeze_depth_cnn": ({"action": "store_true"}, "keep the depth CNN of --init/--resume fixed and "
+                                                   "encode the cached depth views once"),
     "seed": ({"type": int}, "seed of the weights' init, the sample order and the noise "
                             "(default %(default)s)"),
     "device": ({}, "cpu | cuda | cuda:N (default: cuda when available, else cpu)"),

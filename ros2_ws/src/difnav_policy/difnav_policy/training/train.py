@@ -298,6 +298,17 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
     if warmup_steps is None:
         warmup_steps = min(500, total_steps // 10)
 
+    if settings.freeze_depth_cnn:
+        depth_cnn = policy.state_encoder.depth_cnn
+        if depth_cnn is None:
+            raise ValueError("freeze_depth_cnn needs the depth encoder 'cnn' (a ResNet-50 is frozen anyway)")
+        if init is None and resume_state is None:
+            raise ValueError("freeze_depth_cnn needs init or resume: a trained depth CNN to keep")
+        if packed is None:
+            raise ValueError("freeze_depth_cnn needs the packed batches (one process, num_workers 0)")
+        depth_cnn.requires_grad_(False)
+        packed.encode_depth(depth_cnn)  # held-out batches keep their images: same features
+        log.info("depth CNN frozen: %d cached depth views encoded once", int(packed.tables["depth"].shape[0]))
     trainable = [p for p in policy.parameters() if p.requires_grad]
     optimizer = make_optimizer(trainable, settings.lr, settings.weight_decay)
     scheduler = get_cosine_schedule_with_warmup(optimizer, warmup_steps, total_steps)
