@@ -92,3 +92,27 @@ def test_the_command_line_evaluates_and_collects(env, tmp_path):
     assert main(["collect", "--dataset", str(dataset), "--split", "train", "--episodes", "2",
                  "--dart-noise-deg", "10", "--out", str(tmp_path / "bags")]) == 0
     assert len(list((tmp_path / "bags").glob("episode_*"))) == 2
+
+
+def test_the_command_line_runs_listed_episode_ids(env, tmp_path):
+    from difnav_policy.evaluation.in_process import main
+
+    from difnav_sim.tasks.episode import load_r2r
+
+    from difnav_policy.episodes import dataset_split_file
+
+    dataset = env._root
+    ids = tmp_path / "ids.txt"
+    last = list(load_r2r(dataset_split_file(dataset, "train")))[-1].episode_id
+    ids.write_text(f"{last}\n")
+    assert main(["collect", "--dataset", str(dataset), "--split", "train", "--episode-ids", str(ids),
+                 "--out", str(tmp_path / "bags")]) == 0
+    bags = list((tmp_path / "bags").glob("episode_*"))
+    assert len(bags) == 1 and read_episode_bag(bags[0]).episode_id == str(last)
+    ids.write_text("no-such-episode\n")
+    with pytest.raises(SystemExit):
+        main(["collect", "--dataset", str(dataset), "--split", "train", "--episode-ids", str(ids),
+              "--out", str(tmp_path / "bags2")])
+    with pytest.raises(SystemExit):
+        main(["collect", "--dataset", str(dataset), "--split", "train", "--episode-ids",
+              str(tmp_path / "missing.txt"), "--out", str(tmp_path / "bags3")])

@@ -184,6 +184,8 @@ def main(argv=None) -> int:
     parser.add_argument("--per-category", type=int, default=None)
     parser.add_argument("--episodes", type=int, default=None)
     parser.add_argument("--skip", type=int, default=0, help="leave out the first N (route-balanced) episodes")
+    parser.add_argument("--episode-ids", type=Path, default=None,
+                        help="file of the episode ids to run, one per line (a held-out part of train)")
     parser.add_argument("--alpha", type=float, default=None, help="expert probability (eval 0, collect 1)")
     parser.add_argument("--dart-noise-deg", type=float, default=0.0)
     parser.add_argument("--oracle-stop", action="store_true")
@@ -209,7 +211,18 @@ def main(argv=None) -> int:
     options = RolloutOptions(alpha=alpha, dart_noise_deg=args.dart_noise_deg, oracle_stop=args.oracle_stop,
                              never_stop=args.never_stop, record=args.command == "collect", seed=args.seed,
                              oracle_radius=agent.config.waypoint_spacing if agent else 0.5)
-    r2r, episodes = select_episodes(args.dataset, args.split, args.per_category, None)
+    wanted = None
+    if args.episode_ids is not None:
+        try:
+            wanted = [line.strip() for line in args.episode_ids.read_text().splitlines() if line.strip()]
+        except OSError as error:
+            parser.error(f"--episode-ids: {error}")
+        if not wanted:
+            parser.error(f"--episode-ids: {args.episode_ids} lists no episode")
+    try:
+        r2r, episodes = select_episodes(args.dataset, args.split, args.per_category, None, wanted)
+    except KeyError as error:
+        parser.error(f"--episode-ids: {error.args[0]}")
     episodes = episodes[args.skip:]
     if args.episodes:
         episodes = episodes[:args.episodes]
