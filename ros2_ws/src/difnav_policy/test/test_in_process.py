@@ -1,6 +1,7 @@
 """In-process rollouts: the expert's episodes succeed and become readable episode bags, DART
 noise changes the executed waypoint but not the label, and the privileged goal input."""
 
+import json
 import math
 
 import numpy as np
@@ -92,6 +93,16 @@ def test_the_command_line_evaluates_and_collects(env, tmp_path):
     assert main(["collect", "--dataset", str(dataset), "--split", "train", "--episodes", "2",
                  "--dart-noise-deg", "10", "--out", str(tmp_path / "bags")]) == 0
     assert len(list((tmp_path / "bags").glob("episode_*"))) == 2
+    # a stop threshold of 0.999 stops at the first decision (no step taken)
+    assert main(["eval", "--checkpoint", str(checkpoint), "--dataset", str(dataset), "--split", "train",
+                 "--episodes", "1", "--plots", "0", "--stop-threshold", "0.999",
+                 "--out", str(tmp_path / "eval_stop")]) == 0
+    rows = json.loads((tmp_path / "eval_stop" / "episodes.json").read_text())
+    rows = rows["episodes"] if isinstance(rows, dict) else rows
+    assert rows[0]["steps"] == 0 and rows[0]["end_reason"] == "stop"
+    with pytest.raises(SystemExit):
+        main(["eval", "--checkpoint", str(checkpoint), "--dataset", str(dataset), "--split", "train",
+              "--episodes", "1", "--stop-threshold", "1.5", "--out", str(tmp_path / "eval_bad")])
 
 
 def test_the_command_line_runs_listed_episode_ids(env, tmp_path):

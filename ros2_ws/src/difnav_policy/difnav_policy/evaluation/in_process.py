@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -190,6 +190,9 @@ def main(argv=None) -> int:
     parser.add_argument("--dart-noise-deg", type=float, default=0.0)
     parser.add_argument("--oracle-stop", action="store_true")
     parser.add_argument("--never-stop", action="store_true")
+    parser.add_argument("--stop-threshold", type=float, default=None,
+                        help="replace the checkpoint's stop_threshold (normalised predicted distance; "
+                             "tune it on a held-out part of train, never on val_seen)")
     parser.add_argument("--num-samples", type=int, default=8)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--width", type=int, default=None, help="view size (default: the checkpoint's)")
@@ -203,6 +206,12 @@ def main(argv=None) -> int:
     agent, spec = None, ObservationSpec(height=args.width or 64, width=args.width or 64)
     if checkpoint is not None:
         policy, _ = load_checkpoint(checkpoint)
+        if args.stop_threshold is not None:
+            if policy.config.stop_mode != "distance" or not 0.0 < args.stop_threshold < 1.0:
+                parser.error("--stop-threshold needs a checkpoint with stop_mode 'distance' and a value "
+                             f"in (0, 1), got {args.stop_threshold} for stop_mode '{policy.config.stop_mode}'")
+            policy.config = replace(policy.config, stop_threshold=args.stop_threshold)
+            policy.distance_head.threshold = args.stop_threshold
         agent = NavigatorAgent(policy, num_samples=args.num_samples, seed=args.seed)
         # the checkpoint's observation, as the ROS evaluation renders it; --width: square views
         spec = agent.observation if not args.width else agent.observation.replace(
