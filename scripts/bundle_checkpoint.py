@@ -1,12 +1,15 @@
 """Copy a trained checkpoint into the package as the bundled default, without its trainer state.
 
-    python scripts/bundle_checkpoint.py RUN_DIR/final.pt
+    python scripts/bundle_checkpoint.py RUN_DIR/final.pt [--stop-threshold T] [--description TEXT]
 
 The trainer state (raw weights, optimizer, scheduler, EMA) is what makes `train --resume`
 possible and is 4-5 times the model's size; the bundled copy keeps the EMA weights, config,
 action stats and versions only. Writes ros2_ws/src/difnav_policy/checkpoints/difnav_default.pt.
+--stop-threshold writes a stop threshold chosen on a held-out part of train into the config
+(`in_process eval --stop-threshold` measures one without re-bundling).
 """
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -16,13 +19,26 @@ ROOT = Path(__file__).resolve().parents[1]
 TARGET = ROOT / "ros2_ws/src/difnav_policy/checkpoints/difnav_default.pt"
 
 
-def main(source: str) -> int:
-    payload = torch.load(source, map_location="cpu", weights_only=True)
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("source", help="a checkpoint written by train")
+    parser.add_argument("--stop-threshold", type=float, default=None,
+                        help="the config's stop_threshold (normalised distance, stop_mode 'distance')")
+    parser.add_argument("--description", default="DifNav bundled default (trained on the procedural datasets)")
+    args = parser.parse_args(argv)
+    payload = torch.load(args.source, map_location="cpu", weights_only=True)
     extra = dict(payload.get("extra") or {})
     extra.pop("train_state", None)
-    extra["description"] = "DifNav bundled default (BC + DAgger on the procedural default dataset)"
-    extra["source"] = str(Path(source).name)
+    extra["description"] = args.description
+    extra["source"] = str(Path(args.source).name)
     payload["extra"] = extra
+    if args.stop_threshold is not None:
+        config = dict(payload["config"])
+        if config.get("stop_mode", "distance") != "distance" or not 0.0 < args.stop_threshold < 1.0:
+            parser.error(f"--stop-threshold needs stop_mode 'distance' and a value in (0, 1), got "
+                         f"{args.stop_threshold} for stop_mode {config.get('stop_mode')!r}")
+        config["stop_threshold"] = float(args.stop_threshold)
+        payload["config"] = config
     TARGET.parent.mkdir(parents=True, exist_ok=True)
     torch.save(payload, TARGET)
     print(f"{TARGET} ({TARGET.stat().st_size / 1e6:.1f} MB)")
@@ -30,4 +46,4 @@ def main(source: str) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1]))
+    sys.exit(main())
