@@ -14,10 +14,13 @@ import pytest
 from difnav_policy.nodes.outputs import run_node
 
 
-# The scenario runs in its own process: under heavy load rclpy once never fired the test node's
-# first timer (the whole suite then hung); a child can be timed out and run again.
+# The scenario runs in its own process, which can be timed out. It starts with SIGINT's default
+# handler: a test run started as a background job inherits SIGINT ignored, and run_node keeps
+# an ignored SIGINT ignored (by design: Ctrl-C is not meant for background jobs), so the SIGINT
+# case then never stopped (the hang that earlier sessions took for a timer starved by load).
 SIGNAL_DURING_CALLBACK = """
 import json, os, signal, sys, time
+signal.signal(signal.SIGINT, signal.default_int_handler)
 from rclpy.node import Node
 from std_msgs.msg import String
 from difnav_policy.nodes.outputs import run_node
@@ -59,12 +62,26 @@ def test_a_signal_during_a_callback_lets_it_and_the_cleanup_publish(signum):
         except subprocess.TimeoutExpired:
             continue
     else:
-        pytest.fail("the node's timer never fired in 3 tries of 60 s")
+        pytest.fail("the node did not stop on the signal in 3 tries of 60 s")
     assert run.returncode == 0, run.stderr
     result = json.loads(run.stdout.strip().splitlines()[-1])
     assert result["code"] == 0
     assert result["published"] == ["callback", "cleanup"]
     assert result["restored"], "the handlers are restored"
+
+
+def test_an_ignored_sigint_stays_ignored_and_sigterm_still_stops():
+    """A background job's SIGINT is ignored from the start; run_node leaves it so."""
+    script = SIGNAL_DURING_CALLBACK.replace(
+        "signal.signal(signal.SIGINT, signal.default_int_handler)",
+        "signal.signal(signal.SIGINT, signal.SIG_IGN)").replace(
+        "os.kill(os.getpid(), signum)", "os.kill(os.getpid(), signal.SIGINT); os.kill(os.getpid(), signal.SIGTERM)")
+    run = subprocess.run([sys.executable, "-c", script, str(int(signal.SIGINT))],
+                         capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stderr
+    result = json.loads(run.stdout.strip().splitlines()[-1])
+    assert result["code"] == 0 and result["published"] == ["callback", "cleanup"]
+    assert result["restored"], "SIGINT is left ignored, SIGTERM restored"
 
 
 def test_a_signal_during_startup_exits_0():
