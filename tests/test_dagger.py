@@ -159,3 +159,26 @@ def test_an_expert_override_of_the_policy_stop_continues_the_episode(tiny_datase
     overridden = [d for d in decisions if d.expert_executed and not d.executed_stop]
     assert overridden, "with alpha 0.5 over several decisions the expert overrides some stop"
     assert all(run.result["end_reason"] == "stop" for run in runs)
+
+
+def test_a_collection_ignores_a_leftover_simulator_on_the_same_domain(tiny_dataset, tmp_path):
+    """A simulator of another run (here: serving another split, so an answer from it would fail
+    the episode) stays on the user's domain; the collection runs on a private one."""
+    from difnav_policy.graph.stack import private_domain_id
+
+    current = os.environ.get("ROS_DOMAIN_ID", "0")
+    assert all(private_domain_id(current, pid) != int(current) and 1 <= private_domain_id(current, pid) <= 100
+               for pid in range(300))
+    with Stack(tmp_path / "foreign_logs") as foreign:
+        assert foreign.domain_id is None
+        foreign.start("simulator", "difnav_sim", "simulator", params={
+            "dataset": str(tiny_dataset), "split": "val_seen", "auto_start": False, "width": 32,
+            "height": 32, "max_steps": 60})
+        assert wait_for(lambda: "serving" in foreign.processes["simulator"].tail(50), 60)
+        runs, failures, _ = collect(tiny_dataset, "train", train_ids(tiny_dataset, 1), tmp_path / "bags",
+                                    1.0, None, tmp_path, observation=OBSERVATION, max_steps=60, timeout=120)
+        foreign.check()  # the leftover simulator is untouched and still running
+        foreign_log = foreign.processes["simulator"].tail(200)
+    assert not failures and len(runs) == 1 and runs[0].result["success"]
+    assert len(list_episode_bags(tmp_path / "bags")) == 1
+    assert f"episode {runs[0].episode_id} in" not in foreign_log, foreign_log

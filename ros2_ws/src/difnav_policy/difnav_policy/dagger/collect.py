@@ -33,7 +33,8 @@ def collect(dataset: Path, split: str, episode_ids, bag_dir: Path, alpha: float,
             config_observation(load_config("cpu"))
     _, episodes = select_episodes(dataset, split, None, None, episode_ids)
     bag_dir.mkdir(parents=True, exist_ok=True)
-    with Stack(out_dir / "logs") as stack:
+    # A private ROS domain: nodes left over from another run cannot answer this collection.
+    with Stack(out_dir / "logs", private_domain=True) as stack:
         sim_params = simulator_params(dataset, split, observation, seed, max_steps)
 
         def restart_simulator():

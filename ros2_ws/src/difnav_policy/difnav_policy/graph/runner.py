@@ -40,11 +40,19 @@ RESULT_FIELDS = ("end_reason", "success", "oracle_success", "trajectory_length",
 
 
 class EpisodeRunner:
-    """An rclpy node of the calling process. Call close() when done."""
+    """An rclpy node of the calling process. Call close() when done.
 
-    def __init__(self, node_name: str = "difnav_episode_runner"):
+    domain_id None: the node joins the process's global rclpy context (initialised if needed,
+    shut down by close()). A domain id: the node gets a context of its own on that ROS domain,
+    with its own executor, so a stack on a private domain (Stack(private_domain=True)) is
+    driven without meeting, or shutting down, anything else of the process or the machine."""
+
+    def __init__(self, node_name: str = "difnav_episode_runner", domain_id: int | None = None):
         import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
+        from rclpy.signals import SignalHandlerOptions
         from std_msgs.msg import String
         from geometry_msgs.msg import PoseArray
 
@@ -53,9 +61,19 @@ class EpisodeRunner:
         from difnav_sim.nodes.qos import COMMAND_QOS
 
         self.rclpy = rclpy
-        if not rclpy.ok():
-            rclpy.init()
-        self.node = Node(node_name)
+        self.context = None
+        if domain_id is None:
+            if not rclpy.ok():
+                rclpy.init()
+            self.node = Node(node_name)
+            self.executor = None
+        else:
+            self.context = Context()
+            rclpy.init(context=self.context, domain_id=int(domain_id),
+                       signal_handler_options=SignalHandlerOptions.NO)
+            self.node = Node(node_name, context=self.context)
+            self.executor = SingleThreadedExecutor(context=self.context)
+            self.executor.add_node(self.node)
         self.StartEpisode = StartEpisode
         self.start_client = self.node.create_client(StartEpisode, "start_episode")
         self.instruction_pub = self.node.create_publisher(String, "instruction", COMMAND_QOS)
@@ -81,7 +99,10 @@ class EpisodeRunner:
                 return True
             if liveness is not None:
                 liveness()
-            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+            if self.executor is None:
+                self.rclpy.spin_once(self.node, timeout_sec=0.05)
+            else:
+                self.executor.spin_once(timeout_sec=0.05)
         return predicate()
 
     def wait_ready(self, timeout: float = 120.0, liveness=None, navigator: bool = True) -> None:
@@ -138,8 +159,14 @@ class EpisodeRunner:
             wall_time_s=time.monotonic() - began, trajectory_id=info.trajectory_id)
 
     def close(self) -> None:
+        if self.executor is not None:
+            self.executor.remove_node(self.node)
+            self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
-        self.rclpy.try_shutdown()
+        if self.context is None:
+            self.rclpy.try_shutdown()
+        else:
+            self.context.try_shutdown()
 
 
 def run_episodes(stack, episodes, split: str, timeout: float, progress: str,
@@ -147,7 +174,8 @@ def run_episodes(stack, episodes, split: str, timeout: float, progress: str,
     """Runs each episode once through the graph of stack (a graph.stack.Stack); a dead simulator
     is restarted (and the episode retried once) when restart_simulator is given. Returns the
     EpisodeRuns and the failures ({"episode_id", "error"})."""
-    runner = EpisodeRunner(f"difnav_runner_{int(time.time() * 1000) % 100000}")
+    runner = EpisodeRunner(f"difnav_runner_{int(time.time() * 1000) % 100000}",
+                           domain_id=getattr(stack, "domain_id", None))
     runs, failures = [], []
     try:
         runner.wait_ready(timeout=180.0, liveness=stack.check, navigator=navigator)

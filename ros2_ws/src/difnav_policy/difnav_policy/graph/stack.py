@@ -126,15 +126,33 @@ class ManagedProcess:
             return ""
 
 
-class Stack:
-    """A set of managed processes, stopped together (use as a context manager)."""
+def private_domain_id(current: str | None = None, pid: int | None = None) -> int:
+    """A ROS domain id (1-100) other than the current ROS_DOMAIN_ID, drawn from the process id:
+    a batch job's own graph, which nodes of other runs on the machine never meet."""
+    current = os.environ.get("ROS_DOMAIN_ID", "0") if current is None else current
+    try:
+        taken = int(current)
+    except ValueError:
+        taken = 0
+    value = (os.getpid() if pid is None else pid) % 100 + 1
+    return value % 100 + 1 if value == taken else value
 
-    def __init__(self, log_dir: Path, autogroup_nice: int | None = None):
+
+class Stack:
+    """A set of managed processes, stopped together (use as a context manager).
+
+    private_domain: start every process on a ROS domain of its own (private_domain_id, in
+    `domain_id`); graph.runner's EpisodeRunner then joins it. For batch jobs such as DAgger
+    collection: a simulator or navigator left over from another run on the same machine and
+    domain cannot answer this stack's requests, and this stack cannot disturb it."""
+
+    def __init__(self, log_dir: Path, autogroup_nice: int | None = None, private_domain: bool = False):
         """autogroup_nice: see the module docstring (default: DIFNAV_AUTOGROUP_NICE, else none)."""
         self.log_dir = Path(log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.processes: dict[str, ManagedProcess] = {}
         self.autogroup_nice = env_autogroup_nice() if autogroup_nice is None else autogroup_nice
+        self.domain_id = private_domain_id() if private_domain else None
 
     def start(self, name: str, package: str, executable: str, params=None, remaps=None,
               extra_args=(), env=None) -> ManagedProcess:
@@ -146,6 +164,8 @@ class Stack:
 
     def start_command(self, name: str, command: list[str], env=None) -> ManagedProcess:
         """Any command (e.g. a `python -m` helper) as a managed process of this stack."""
+        if self.domain_id is not None:
+            env = {**(env or {}), "ROS_DOMAIN_ID": str(self.domain_id)}
         process = ManagedProcess(name, [str(c) for c in command], self.log_dir / f"{name}.log",
                                  env=env, autogroup_nice=self.autogroup_nice).start()
         self.processes[name] = process
