@@ -35,6 +35,7 @@ def collect(dataset: Path, split: str, episode_ids, bag_dir: Path, alpha: float,
     bag_dir.mkdir(parents=True, exist_ok=True)
     # A private ROS domain: nodes left over from another run cannot answer this collection.
     with Stack(out_dir / "logs", private_domain=True) as stack:
+        print(f"dagger collect: the nodes run on the private ROS domain {stack.domain_id}", file=sys.stderr)
         sim_params = simulator_params(dataset, split, observation, seed, max_steps)
 
         def restart_simulator():
