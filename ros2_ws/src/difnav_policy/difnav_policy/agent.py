@@ -38,6 +38,7 @@ class Decision:
     waypoint_agent: np.ndarray  # [horizon, 2] executed action in the agent frame, metres
     predicted_distance_m: float  # metres (NaN for the classification stop modes)
     heading_world: float = math.nan  # yaw [rad] to face after the move (turns in place: the new yaw)
+    goal_distance_m: float = math.nan  # the auxiliary goal head's distance [m] (NaN without one)
 
 
 # A waypoint closer than this to the agent is a turn in place: it has no direction of its own.
@@ -206,4 +207,5 @@ class NavigatorAgent:
             waypoint_agent=chosen,
             predicted_distance_m=float(out.predicted_distance[0]),
             heading_world=goal_heading(chosen[0], pose, turn),
+            goal_distance_m=math.nan if out.goal_distance is None else float(out.goal_distance[0]),
         )

@@ -127,3 +127,33 @@ def test_the_command_line_runs_listed_episode_ids(env, tmp_path):
     with pytest.raises(SystemExit):
         main(["collect", "--dataset", str(dataset), "--split", "train", "--episode-ids",
               str(tmp_path / "missing.txt"), "--out", str(tmp_path / "bags3")])
+
+
+def test_a_traced_never_stop_run_replays_the_checkpoints_own_stop_rule(env):
+    """The stop-rule replay's premise: stopping changes nothing before the stop, so a rule
+    replayed on a never-stop trace ends the episode where a normal run with that rule stops."""
+    from difnav_policy.evaluation.stop_rules import StopRule, replay
+
+    config = DifNavConfig(rgb_hw=(16, 16), depth_hw=(16, 16), rgb_input_size=32, depth_input_size=16,
+                          hidden_size=32, num_heads=2, down_dims=(16, 32), diffusion_step_embed_dim=16,
+                          distance_mlp=(16,), goal_auxiliary_weight=0.5)
+    torch.manual_seed(1)
+    policy = DifNavPolicy(config)
+    policy.fit_action_stats(torch.tensor([[[0.5, 0.3]], [[-0.2, -0.4]]]))
+    episode_id = env.episode_ids[0]
+    traced = InProcessRollout(env, NavigatorAgent(policy, num_samples=2, seed=0, optimize=False),
+                              RolloutOptions(alpha=0.0, never_stop=True, trace=True)).run(episode_id)
+    assert len(traced.trace) == traced.decisions == 40
+    assert all(math.isfinite(d["goal_distance_m"]) and d["distance_to_goal_m"] >= 0 for d in traced.trace)
+    scores = sorted(d["stop_score"] for d in traced.trace)
+    threshold = 0.5 * (scores[len(scores) // 2] + scores[len(scores) // 2 + 1])
+    episode = {"episode_id": episode_id, "trajectory_id": "t", "scene_category": "open_area",
+               "success_radius_m": 3.0, "final_distance_m": traced.result["navigation_error"],
+               "decisions": traced.trace}
+    replayed = replay(episode, StopRule("score", threshold))
+    policy.distance_head.threshold = threshold
+    normal = InProcessRollout(env, NavigatorAgent(policy, num_samples=2, seed=0, optimize=False),
+                              RolloutOptions(alpha=0.0)).run(episode_id)
+    assert normal.result["end_reason"] == "stop" and replayed["stopped"]
+    assert normal.decisions - 1 == replayed["steps"]
+    assert normal.result["navigation_error"] == pytest.approx(replayed["final_distance_m"], abs=1e-6)

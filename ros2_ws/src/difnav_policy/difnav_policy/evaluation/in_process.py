@@ -35,6 +35,7 @@ class RolloutOptions:
     oracle_stop: bool = False  # stop exactly when the expert says stop
     never_stop: bool = False  # ignore the policy's stop decisions
     record: bool = False  # keep images and labels for an episode bag
+    trace: bool = False  # keep every decision's stop signals and true distance (stop_rules.py)
     seed: int = 0
 
 
@@ -43,6 +44,7 @@ class EpisodeOutcome:
     result: dict
     record: EpisodeRecord | None
     samples: list = field(default_factory=list)
+    trace: list = field(default_factory=list)  # per decision, with RolloutOptions.trace
     decisions: int = 0
     wall_time_s: float = 0.0
 
@@ -80,7 +82,7 @@ class InProcessRollout:
             success_radius=float(episode.success_radius), geodesic_distance=float(episode.geodesic_distance),
             reference_path=np.asarray(episode.reference_path), max_steps=int(env.max_steps),
         ) if opts.record else None
-        samples, step = [], 0
+        samples, trace, step = [], [], 0
         while not env.done:
             frame, pose = observation.frame, observation.pose
             try:
@@ -99,6 +101,14 @@ class InProcessRollout:
                 policy = Action(tuple(float(v) for v in decision.waypoint_world), bool(stop))
                 samples.append(decision.samples_world)
                 heading = decision.heading_world
+                if opts.trace:
+                    trace.append({"step": step, "distance_to_goal_m": float(env.distance_to_goal(pose[:3])),
+                                  "stop_score": decision.predicted_distance,
+                                  "predicted_distance_m": decision.predicted_distance_m,
+                                  "goal_distance_m": decision.goal_distance_m,
+                                  "path_distance_m": float(self.agent.path_distance),
+                                  "policy_stop": bool(decision.stop),
+                                  "expert_stop": bool(expert.stop) if expert else False})
             if policy is None:
                 raise RuntimeError(f"episode {episode.episode_id}: the expert has no answer at {pose}")
             mixed = self.mixer.mix(policy, expert)
@@ -130,7 +140,7 @@ class InProcessRollout:
         if record is not None:
             record.result = dict(result)
             record.complete = True
-        return EpisodeOutcome(result, record, samples, step, time.perf_counter() - began)
+        return EpisodeOutcome(result, record, samples, trace, step, time.perf_counter() - began)
 
 
 def write_bag(outcome: EpisodeOutcome, out_dir: Path, storage: str = "mcap",
@@ -153,6 +163,15 @@ def _row(outcome: EpisodeOutcome, episode) -> dict:
            "instruction": episode.instruction, "wall_time_s": round(outcome.wall_time_s, 3)}
     row.update({k: v for k, v in outcome.result.items() if k != "trajectory"})
     return row
+
+
+def stop_trace(outcome: EpisodeOutcome, episode) -> dict:
+    """One episode's decisions for stop-rule replay: where the episode ends when no rule fires."""
+    return {"episode_id": str(episode.episode_id), "trajectory_id": str(episode.trajectory_id),
+            "scene_category": episode.scene_category or "user",
+            "success_radius_m": float(episode.success_radius),
+            "end_reason": outcome.result["end_reason"],
+            "final_distance_m": float(outcome.result["navigation_error"]), "decisions": outcome.trace}
 
 
 def main(argv=None) -> int:
@@ -190,6 +209,9 @@ def main(argv=None) -> int:
     parser.add_argument("--dart-noise-deg", type=float, default=0.0)
     parser.add_argument("--oracle-stop", action="store_true")
     parser.add_argument("--never-stop", action="store_true")
+    parser.add_argument("--trace", action="store_true",
+                        help="eval: write stop_traces.json, every decision's stop signals and true distance "
+                             "(with --never-stop, the input of evaluation.stop_rules)")
     parser.add_argument("--stop-threshold", type=float, default=None,
                         help="replace the checkpoint's stop_threshold (normalised predicted distance; "
                              "tune it on a held-out part of train, never on val_seen)")
@@ -219,6 +241,7 @@ def main(argv=None) -> int:
     alpha = args.alpha if args.alpha is not None else (0.0 if args.command == "eval" else 1.0)
     options = RolloutOptions(alpha=alpha, dart_noise_deg=args.dart_noise_deg, oracle_stop=args.oracle_stop,
                              never_stop=args.never_stop, record=args.command == "collect", seed=args.seed,
+                             trace=args.trace,
                              oracle_radius=agent.config.waypoint_spacing if agent else 0.5)
     wanted = None
     if args.episode_ids is not None:
@@ -240,10 +263,12 @@ def main(argv=None) -> int:
                    seed=args.seed)
     rollout = InProcessRollout(env, agent, options)
     args.out.mkdir(parents=True, exist_ok=True)
-    rows, runs = [], []
+    rows, runs, traces = [], [], []
     for episode in tqdm(episodes, desc=f"{args.command} {args.split}", unit="episode"):
         outcome = rollout.run(episode.episode_id)
         rows.append(_row(outcome, episode))
+        if args.trace:
+            traces.append(stop_trace(outcome, episode))
         if args.command == "eval" and len(runs) < args.plots:
             runs.append(EpisodeRun(
                 episode_id=str(episode.episode_id), scene_id=episode.scene_id,
@@ -259,6 +284,10 @@ def main(argv=None) -> int:
         report.write_results(args.out, rows, summary, {"checkpoint": str(checkpoint), "split": args.split,
                                                        "options": options.__dict__})
         plot_runs(runs, r2r, args.out)
+        if args.trace:
+            (args.out / "stop_traces.json").write_text(json.dumps(
+                {"checkpoint": str(checkpoint), "split": args.split, "options": options.__dict__,
+                 "episodes": traces}))
     else:
         (args.out / "collect_summary.json").write_text(json.dumps({"summary": summary,
                                                                    "options": options.__dict__}, indent=1))

@@ -25,6 +25,7 @@ from .encoders import (
     build_rgb_encoder,
     preprocess_depth,
 )
+from ..history import GOAL_SCALE_M
 from .goal_head import GoalHead
 from .regression_head import RegressionHead
 from .state_encoder import StateEncoder
@@ -43,6 +44,7 @@ class ActOutput:
     stop_score: torch.Tensor  # [B] stop when stop_score < threshold
     threshold: float
     turn: torch.Tensor | None = None  # [B] heading change [rad] (discrete head; None: face the waypoint)
+    goal_distance: torch.Tensor | None = None  # [B] the goal head's distance [m] (None without one)
 
 
 class DifNavPolicy(nn.Module):
@@ -209,9 +211,17 @@ class DifNavPolicy(nn.Module):
             idx = select_sample(samples, self.config.sample_selection, generator=generator)
             chosen = samples[torch.arange(samples.shape[0], device=samples.device), idx]
             metres, score, stop = self.distance_head.decide(self.distance_head(s))
+            goal_distance = self._goal_distance(s)
         finally:
             self.train(was_training)
-        return ActOutput(samples, chosen, metres, stop, score, float(self.distance_head.threshold))
+        return ActOutput(samples, chosen, metres, stop, score, float(self.distance_head.threshold),
+                         goal_distance=goal_distance)
+
+    def _goal_distance(self, s: torch.Tensor) -> torch.Tensor | None:
+        """The auxiliary goal head's straight-line distance [m], reported for stop diagnosis."""
+        if self.goal_head is None:
+            return None
+        return self.goal_head(s)[:, 2].clamp(0.0, 1.0) * GOAL_SCALE_M
 
     def _act_discrete(self, s: torch.Tensor, n: int) -> ActOutput:
         """The classifier's action; STOP ends the episode (as CMA), the distance head only
@@ -220,7 +230,7 @@ class DifNavPolicy(nn.Module):
         chosen = offset[:, None]
         metres, _, _ = self.distance_head.decide(self.distance_head(s))
         return ActOutput(chosen[:, None].expand(-1, n, -1, -1).contiguous(), chosen, metres,
-                         actions == STOP, margin, 0.0, turn)
+                         actions == STOP, margin, 0.0, turn, self._goal_distance(s))
 
     def train(self, mode: bool = True) -> "DifNavPolicy":
         if mode and isinstance(self.action_head, DiffusionHead):

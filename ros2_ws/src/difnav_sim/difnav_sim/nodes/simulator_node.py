@@ -27,9 +27,9 @@ from difnav_sim.nodes import messages
 from difnav_sim.nodes.qos import COMMAND_QOS, EPISODE_QOS, ODOM_QOS, PANORAMA_QOS
 from difnav_sim.nodes.signals import StopSignals
 from difnav_sim.observation import DEFAULT_SPEC, ObservationSpec
+from difnav_sim.tasks.env import DEFAULT_MAX_STEPS as MAX_DECISIONS
 from difnav_sim.tasks.env import EpisodeNotFoundError, InvalidGoalError, VLNCEEnv
 
-MAX_DECISIONS = 75
 RESULT_ACK_TIMEOUT_S = 2.0  # longest wait at shutdown for readers to acknowledge the last result
 
 

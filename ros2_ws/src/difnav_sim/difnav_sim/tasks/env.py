@@ -20,7 +20,9 @@ from ..observation import DEFAULT_SPEC
 from .episode import Episode, R2RDataset, load_r2r
 from .metrics import EpisodeMetrics, compute_metrics
 
-DEFAULT_MAX_STEPS = 500
+# Decisions per episode: DifNav's limit, as the simulator node's (VLN-CE's 500 counts low-level
+# 0.25 m actions, not waypoint decisions).
+DEFAULT_MAX_STEPS = 75
 
 
 class EpisodeNotFoundError(KeyError):

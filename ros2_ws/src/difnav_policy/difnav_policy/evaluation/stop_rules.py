@@ -1,0 +1,202 @@
+"""Stop-rule replay: what SR a different stop rule would give, without re-running the episodes.
+
+A stop ends the episode and nothing else: the motion up to a decision does not depend on the
+stop rule. So one in-process run with stopping disabled and every decision traced
+(`in_process eval --never-stop --trace`) holds every rule's episode: a rule stops at the first
+decision where it fires, and the episode ends where the agent stood then. A rule that never
+fires ends where the run ended (75 decisions). Replaying the checkpoint's own rule gives the same
+episodes as a normal evaluation, decision for decision.
+
+Signals of a decision (the trace's keys): the distance head's stop score (normalised distance, or
+1 - p(stop)), its metres, and the auxiliary goal head's distance. Rules (StopRule) compare one
+signal, or the mean of both heads' metres, with a threshold, optionally for `consecutive`
+decisions in a row. Choose a rule on a held-out part of train, never on val_seen.
+
+`python -m difnav_policy.evaluation.stop_rules TRACES.json [--out DIR]` prints the sweep (SR with
+its 95 % Wilson interval and routes per rule) and writes stop_rules.md and a PNG of both heads'
+predictions against the true distance.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .report import wilson_interval
+
+SIGNALS = ("score", "distance_head_m", "goal_head_m", "mean_m")
+
+
+@dataclass(frozen=True)
+class StopRule:
+    """Stop when `signal` < threshold at `consecutive` decisions in a row."""
+
+    signal: str
+    threshold: float
+    consecutive: int = 1
+
+    def __post_init__(self):
+        if self.signal not in SIGNALS:
+            raise ValueError(f"signal must be one of {SIGNALS}, got {self.signal!r}")
+        if self.consecutive < 1:
+            raise ValueError(f"consecutive must be >= 1, got {self.consecutive}")
+
+    @property
+    def name(self) -> str:
+        unit = "" if self.signal == "score" else " m"
+        run = f" x{self.consecutive}" if self.consecutive > 1 else ""
+        return f"{self.signal} < {self.threshold:g}{unit}{run}"
+
+
+def signal_values(decisions: list[dict], signal: str) -> np.ndarray:
+    """The signal at every decision (NaN where the checkpoint lacks it, which never fires)."""
+    def value(d: dict) -> float:
+        if signal == "score":
+            return float(d["stop_score"])
+        if signal == "distance_head_m":
+            return float(d["predicted_distance_m"])
+        if signal == "goal_head_m":
+            return float(d["goal_distance_m"])
+        return 0.5 * (float(d["predicted_distance_m"]) + float(d["goal_distance_m"]))
+    return np.array([value(d) for d in decisions], dtype=np.float64)
+
+
+def first_stop(decisions: list[dict], rule: StopRule) -> int | None:
+    """Index of the decision where the rule stops the episode (None: it never fires)."""
+    below = signal_values(decisions, rule.signal) < rule.threshold  # NaN compares False
+    run = 0
+    for i, fires in enumerate(below):
+        run = run + 1 if fires else 0
+        if run >= rule.consecutive:
+            return i
+    return None
+
+
+def replay(episode: dict, rule: StopRule) -> dict:
+    """The episode as the rule would have ended it: final distance, success, steps taken."""
+    decisions = episode["decisions"]
+    i = first_stop(decisions, rule)
+    if i is None:
+        final, steps = float(episode["final_distance_m"]), len(decisions)
+    else:
+        final, steps = float(decisions[i]["distance_to_goal_m"]), i
+    return {"episode_id": episode["episode_id"], "trajectory_id": episode["trajectory_id"],
+            "scene_category": episode["scene_category"], "stopped": i is not None,
+            "final_distance_m": final, "success": final <= float(episode["success_radius_m"]),
+            "steps": steps}
+
+
+def evaluate_rule(episodes: list[dict], rule: StopRule) -> dict:
+    rows = [replay(e, rule) for e in episodes]
+    n, wins = len(rows), sum(r["success"] for r in rows)
+    low, high = wilson_interval(wins, n)
+    per_category = {}
+    for category in sorted({r["scene_category"] for r in rows}):
+        members = [r for r in rows if r["scene_category"] == category]
+        per_category[category] = 100.0 * sum(r["success"] for r in members) / len(members)
+    return {"rule": rule.name, "SR": 100.0 * wins / max(n, 1), "SR_low": 100.0 * low,
+            "SR_high": 100.0 * high, "episodes": n, "routes": len({r["trajectory_id"] for r in rows}),
+            "stopped": sum(r["stopped"] for r in rows), "steps": float(np.mean([r["steps"] for r in rows])),
+            "per_category": per_category}
+
+
+def oracle_rate(episodes: list[dict]) -> float:
+    """The ceiling of any stop rule: some decision stood within the success radius (or the end did)."""
+    hits = 0
+    for e in episodes:
+        distances = [float(d["distance_to_goal_m"]) for d in e["decisions"]] + [float(e["final_distance_m"])]
+        hits += min(distances) <= float(e["success_radius_m"])
+    return 100.0 * hits / max(len(episodes), 1)
+
+
+def default_rules(episodes: list[dict]) -> list[StopRule]:
+    """The sweep: each available signal over a threshold grid, once and twice in a row."""
+    have = {s for s in SIGNALS if any(np.isfinite(signal_values(e["decisions"], s)).any() for e in episodes)}
+    grids = {"score": [0.05, 0.075, 0.1, 0.125, 0.15, 0.175, 0.2, 0.25, 0.3],
+             "distance_head_m": [], "goal_head_m": [0.5, 1.0, 1.5, 2.0, 2.5, 3.0],
+             "mean_m": [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]}
+    return [StopRule(signal, t, k) for signal in SIGNALS if signal in have
+            for k in (1, 2) for t in grids[signal]]
+
+
+def load_traces(path: Path) -> list[dict]:
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as error:
+        raise ValueError(f"{path}: not a readable stop-trace file ({error})") from error
+    episodes = data.get("episodes") if isinstance(data, dict) else None
+    if not episodes:
+        raise ValueError(f"{path}: no traced episodes (write them with in_process eval --never-stop --trace)")
+    if not data.get("options", {}).get("never_stop", False):
+        raise ValueError(f"{path}: traced with stopping enabled; only a --never-stop run holds every "
+                         "rule's episode")
+    return episodes
+
+
+def markdown(results: list[dict], ceiling: float) -> str:
+    categories = sorted({c for r in results for c in r["per_category"]})
+    head = ["rule", "SR", "95 % CI", "stopped", "mean steps", *categories]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in results:
+        cells = [r["rule"], f"{r['SR']:.1f}", f"[{r['SR_low']:.0f}, {r['SR_high']:.0f}]",
+                 f"{r['stopped']}/{r['episodes']}", f"{r['steps']:.1f}",
+                 *[f"{r['per_category'].get(c, math.nan):.1f}" for c in categories]]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines.append(f"\nCeiling (a perfect stop on this motion): SR {ceiling:.1f}; "
+                 f"{results[0]['episodes'] if results else 0} episodes, "
+                 f"{results[0]['routes'] if results else 0} routes.")
+    return "\n".join(lines)
+
+
+def plot_calibration(episodes: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    true = np.concatenate([[d["distance_to_goal_m"] for d in e["decisions"]] for e in episodes])
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.5), sharex=True, sharey=True)
+    for ax, (signal, title) in zip(axes, (("distance_head_m", "distance head"), ("goal_head_m", "goal head"))):
+        predicted = np.concatenate([signal_values(e["decisions"], signal) for e in episodes])
+        ax.scatter(true, predicted, s=3, alpha=0.3)
+        ax.plot([0, 10], [0, 10], "k--", lw=1)
+        ax.axvline(3.0, color="g", lw=1)
+        ax.set_title(f"{title} ({len(true)} decisions)")
+        ax.set_xlabel("true geodesic distance to the goal [m]")
+        ax.set_xlim(0, 12)
+        ax.set_ylim(0, 11)
+    axes[0].set_ylabel("predicted distance [m]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m difnav_policy.evaluation.stop_rules",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("traces", type=Path, help="stop_traces.json of an in_process eval --never-stop --trace")
+    parser.add_argument("--out", type=Path, default=None, help="write stop_rules.md/json and the PNG here")
+    args = parser.parse_args(argv)
+    try:
+        episodes = load_traces(args.traces)
+    except ValueError as error:
+        parser.error(str(error))
+    results = sorted((evaluate_rule(episodes, rule) for rule in default_rules(episodes)),
+                     key=lambda r: -r["SR"])
+    table = markdown(results, oracle_rate(episodes))
+    print(table)
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "stop_rules.md").write_text(table + "\n")
+        (args.out / "stop_rules.json").write_text(json.dumps(results, indent=1))
+        plot_calibration(episodes, args.out / "stop_calibration.png")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,80 @@
+"""Stop-rule replay on hand-made traces: first firing decision, runs in a row, missing signals,
+the ceiling, and the command line's checks."""
+
+import json
+import math
+
+import pytest
+
+from difnav_policy.evaluation.stop_rules import (StopRule, evaluate_rule, first_stop, load_traces, main,
+                                                  oracle_rate, replay)
+
+
+def decision(true_m, score, goal_m=math.nan):
+    return {"distance_to_goal_m": true_m, "stop_score": score, "predicted_distance_m": 10.0 * score,
+            "goal_distance_m": goal_m}
+
+
+def episode(decisions, final=9.0, trajectory="r0", category="open_area"):
+    return {"episode_id": trajectory + str(len(decisions)), "trajectory_id": trajectory,
+            "scene_category": category, "success_radius_m": 3.0, "final_distance_m": final,
+            "decisions": decisions}
+
+
+def test_a_rule_stops_at_its_first_firing_decision():
+    e = episode([decision(8.0, 0.5), decision(5.0, 0.12), decision(2.0, 0.1), decision(1.0, 0.05)])
+    assert first_stop(e["decisions"], StopRule("score", 0.15)) == 1
+    assert replay(e, StopRule("score", 0.15))["success"] is False
+    assert first_stop(e["decisions"], StopRule("score", 0.15, consecutive=2)) == 2
+    assert replay(e, StopRule("score", 0.15, consecutive=2)) == {
+        "episode_id": "r04", "trajectory_id": "r0", "scene_category": "open_area", "stopped": True,
+        "final_distance_m": 2.0, "success": True, "steps": 2}
+    assert first_stop(e["decisions"], StopRule("distance_head_m", 1.1)) == 2
+
+
+def test_a_rule_that_never_fires_ends_where_the_run_ended():
+    e = episode([decision(8.0, 0.5, goal_m=math.nan), decision(2.0, 0.4)], final=1.0)
+    assert first_stop(e["decisions"], StopRule("goal_head_m", 5.0)) is None  # NaN never fires
+    assert replay(e, StopRule("score", 0.1)) == {
+        "episode_id": "r02", "trajectory_id": "r0", "scene_category": "open_area", "stopped": False,
+        "final_distance_m": 1.0, "success": True, "steps": 2}
+
+
+def test_rates_count_episodes_and_routes_and_the_ceiling_any_visit():
+    episodes = [episode([decision(2.0, 0.1)], trajectory="a"),
+                episode([decision(6.0, 0.1), decision(2.0, 0.5)], trajectory="a", category="narrow"),
+                episode([decision(6.0, 0.5)], final=8.0, trajectory="b")]
+    result = evaluate_rule(episodes, StopRule("mean_m", 5.0))
+    assert result["episodes"] == 3 and result["routes"] == 2 and result["stopped"] == 0
+    result = evaluate_rule(episodes, StopRule("score", 0.2))
+    assert result["SR"] == pytest.approx(100.0 / 3) and result["SR_low"] < result["SR"] < result["SR_high"]
+    assert result["per_category"] == {"narrow": 0.0, "open_area": 50.0}
+    assert oracle_rate(episodes) == pytest.approx(200.0 / 3)
+
+
+def test_bad_rules_and_trace_files_are_refused(tmp_path):
+    with pytest.raises(ValueError, match="signal"):
+        StopRule("magic", 0.1)
+    with pytest.raises(ValueError, match="consecutive"):
+        StopRule("score", 0.1, consecutive=0)
+    stopping = tmp_path / "stopping.json"
+    stopping.write_text(json.dumps({"options": {"never_stop": False}, "episodes": [episode([decision(1, 0.1)])]}))
+    with pytest.raises(ValueError, match="never-stop"):
+        load_traces(stopping)
+    with pytest.raises(ValueError, match="readable"):
+        load_traces(tmp_path / "missing.json")
+    with pytest.raises(SystemExit):
+        main([str(stopping)])
+
+
+def test_the_command_line_writes_the_sweep_and_the_calibration_plot(tmp_path, capsys):
+    traces = tmp_path / "stop_traces.json"
+    traces.write_text(json.dumps({"options": {"never_stop": True}, "episodes": [
+        episode([decision(6.0, 0.5, 6.5), decision(2.0, 0.1, 1.5)]),
+        episode([decision(4.0, 0.12, 5.0), decision(2.5, 0.05, 2.0)], trajectory="b")]}))
+    assert main([str(traces), "--out", str(tmp_path / "out")]) == 0
+    table = (tmp_path / "out" / "stop_rules.md").read_text()
+    assert "score < 0.15" in table and "goal_head_m < 2 m x2" in table and "Ceiling" in table
+    assert (tmp_path / "out" / "stop_calibration.png").stat().st_size > 1000
+    rows = json.loads((tmp_path / "out" / "stop_rules.json").read_text())
+    assert rows[0]["SR"] == 100.0 and "score < 0.15" in capsys.readouterr().out
