@@ -103,6 +103,20 @@ def test_the_command_line_evaluates_and_collects(env, tmp_path):
     with pytest.raises(SystemExit):
         main(["eval", "--checkpoint", str(checkpoint), "--dataset", str(dataset), "--split", "train",
               "--episodes", "1", "--stop-threshold", "1.5", "--out", str(tmp_path / "eval_bad")])
+    # never-stop collection for DAgger, cut at --max-steps; the trace of an eval
+    assert main(["collect", "--checkpoint", str(checkpoint), "--dataset", str(dataset), "--split", "train",
+                 "--episodes", "1", "--alpha", "0", "--never-stop", "--max-steps", "5",
+                 "--out", str(tmp_path / "never_stop_bags")]) == 0
+    record = read_episode_bag(next((tmp_path / "never_stop_bags").glob("episode_*")))
+    assert len(record.decisions) == 5 and record.result["end_reason"] == "max_steps"
+    assert main(["eval", "--checkpoint", str(checkpoint), "--dataset", str(dataset), "--split", "train",
+                 "--episodes", "1", "--plots", "0", "--never-stop", "--trace", "--max-steps", "4",
+                 "--out", str(tmp_path / "traced")]) == 0
+    traces = json.loads((tmp_path / "traced" / "stop_traces.json").read_text())
+    assert len(traces["episodes"][0]["decisions"]) == 4 and traces["options"]["never_stop"]
+    with pytest.raises(SystemExit):
+        main(["eval", "--checkpoint", str(checkpoint), "--dataset", str(dataset), "--split", "train",
+              "--episodes", "1", "--max-steps", "0", "--out", str(tmp_path / "eval_bad")])
 
 
 def test_the_command_line_runs_listed_episode_ids(env, tmp_path):

@@ -215,6 +215,8 @@ def main(argv=None) -> int:
     parser.add_argument("--stop-threshold", type=float, default=None,
                         help="replace the checkpoint's stop_threshold (normalised predicted distance; "
                              "tune it on a held-out part of train, never on val_seen)")
+    parser.add_argument("--max-steps", type=int, default=None,
+                        help="decisions per episode (default: the simulator's 75, DifNav's limit)")
     parser.add_argument("--num-samples", type=int, default=8)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--width", type=int, default=None, help="view size (default: the checkpoint's)")
@@ -243,6 +245,8 @@ def main(argv=None) -> int:
                              never_stop=args.never_stop, record=args.command == "collect", seed=args.seed,
                              trace=args.trace,
                              oracle_radius=agent.config.waypoint_spacing if agent else 0.5)
+    if args.max_steps is not None and args.max_steps < 1:
+        parser.error(f"--max-steps must be >= 1, got {args.max_steps}")
     wanted = None
     if args.episode_ids is not None:
         try:
@@ -260,7 +264,7 @@ def main(argv=None) -> int:
         episodes = episodes[:args.episodes]
     env = VLNCEEnv(args.dataset, split=args.split, width=spec.width, height=spec.height,
                    num_views=spec.num_views, hfov=spec.hfov, max_depth=spec.max_depth,
-                   seed=args.seed)
+                   max_steps=args.max_steps, seed=args.seed)
     rollout = InProcessRollout(env, agent, options)
     args.out.mkdir(parents=True, exist_ok=True)
     rows, runs, traces = [], [], []
