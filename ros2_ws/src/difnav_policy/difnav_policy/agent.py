@@ -114,14 +114,18 @@ class NavigatorAgent:
         self.invalid_depth_count = 0
         self._resized_from: set = set()
 
-    def reset(self, instruction: str, goal=None) -> None:
-        """goal: world (x, y, z) of the episode's goal, for a privileged_goal checkpoint only."""
+    def reset(self, instruction: str, goal=None, seed: int | None = None) -> None:
+        """goal: world (x, y, z) of the episode's goal, for a privileged_goal checkpoint only.
+        seed: reseed the sampler, so that this episode's samples do not depend on how many
+        decisions earlier episodes took (None: the stream goes on)."""
         if not isinstance(instruction, str) or not instruction.strip():
             raise ValueError("instruction must be a non-empty string")
         if self.config.privileged_goal and goal is None:
             raise ValueError("this checkpoint is a point-goal diagnosis control (privileged_goal): "
                              "it needs the episode's goal, which only in-process evaluation gives")
         self.goal = None if goal is None else np.asarray(goal, dtype=np.float64).reshape(3)
+        if seed is not None:
+            self.generator.manual_seed(int(seed))
         self.instruction = instruction
         enc = self.policy.encode_instruction_frozen([instruction])
         self._instr = {"tokens": enc["tokens"][0], "mask": enc["mask"][0]}

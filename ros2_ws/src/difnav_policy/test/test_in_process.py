@@ -154,9 +154,11 @@ def test_a_traced_never_stop_run_replays_the_checkpoints_own_stop_rule(env):
     torch.manual_seed(1)
     policy = DifNavPolicy(config)
     policy.fit_action_stats(torch.tensor([[[0.5, 0.3]], [[-0.2, -0.4]]]))
-    episode_id = env.episode_ids[0]
-    traced = InProcessRollout(env, NavigatorAgent(policy, num_samples=2, seed=0, optimize=False),
-                              RolloutOptions(alpha=0.0, never_stop=True, trace=True)).run(episode_id)
+    episode_id = env.episode_ids[1]
+    tracer = InProcessRollout(env, NavigatorAgent(policy, num_samples=2, seed=0, optimize=False),
+                              RolloutOptions(alpha=0.0, never_stop=True, trace=True))
+    tracer.run(env.episode_ids[0])  # an earlier episode of another length must not matter
+    traced = tracer.run(episode_id)
     assert len(traced.trace) == traced.decisions == 40
     assert all(math.isfinite(d["goal_distance_m"]) and d["distance_to_goal_m"] >= 0 for d in traced.trace)
     scores = sorted(d["stop_score"] for d in traced.trace)

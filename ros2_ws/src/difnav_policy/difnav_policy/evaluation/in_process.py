@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import time
+import zlib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -49,6 +50,11 @@ class EpisodeOutcome:
     wall_time_s: float = 0.0
 
 
+def episode_seed(seed: int, episode_id) -> int:
+    """The sampler seed of one episode: stable across processes and episode orders."""
+    return (int(seed) * 1_000_003 + zlib.crc32(str(episode_id).encode())) % (2 ** 63)
+
+
 def _rotate_about(origin, point, angle: float) -> np.ndarray:
     c, s = math.cos(angle), math.sin(angle)
     dx, dy = point[0] - origin[0], point[1] - origin[1]
@@ -73,7 +79,10 @@ class InProcessRollout:
         observation = env.reset(episode_id)
         episode = env.episode
         if self.agent is not None:
-            self.agent.reset(episode.instruction, goal=np.asarray(episode.goal_position, dtype=np.float64))
+            # one sampler seed per episode: an episode's decisions do not depend on the episodes
+            # before it (subsets reproduce, and a stop-rule replay matches a normal run)
+            self.agent.reset(episode.instruction, goal=np.asarray(episode.goal_position, dtype=np.float64),
+                             seed=episode_seed(opts.seed, episode.episode_id))
         record = EpisodeRecord(
             episode_id=str(episode.episode_id), scene_id=episode.scene_id,
             trajectory_id=str(episode.trajectory_id), scene_category=episode.scene_category,
