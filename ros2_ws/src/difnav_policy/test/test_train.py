@@ -135,6 +135,34 @@ def test_init_keeps_its_action_stats_and_cli(bag_dir, cache_dir, tmp_path):
     torch.testing.assert_close(load_checkpoint(tuned)[0].action_max, stats)
 
 
+def test_a_warm_start_changes_the_config_and_keeps_every_weight_that_fits(bag_dir, cache_dir, tmp_path):
+    from difnav_policy.training.train import warm_start
+
+    torch.manual_seed(0)
+    base = DifNavPolicy(DifNavConfig.preset("cpu", **{**CONFIG, "episode_progress": True}))
+    changed = warm_start(base, {"episode_progress": False})
+    assert not changed.config.episode_progress and changed.state_encoder.progress_proj is None
+    kept = changed.state_dict()
+    assert all(torch.equal(v, base.state_dict()[k]) for k, v in kept.items())
+    assert not any(k.startswith("state_encoder.progress_proj") for k in kept)
+    with pytest.raises(ValueError, match="no DifNavConfig fields"):
+        warm_start(base, {"no_such_field": 1})
+    with pytest.raises(ValueError, match="shape"):
+        warm_start(base, {"hidden_size": base.config.hidden_size * 2})
+    # the command line: --set needs --init and FIELD=VALUE; the tuned checkpoint has the change
+    first = tmp_path / "first.pt"
+    train(small_config(), [bag_dir], first, steps=1, batch_size=4, cache_dir=cache_dir, spacing=0.25,
+          progress=False)
+    out = tmp_path / "warm.pt"
+    assert main(["--bags", str(bag_dir), "--out", str(out), "--init", str(first), "--set",
+                 "episode_progress=true", "--steps", "1", "--batch-size", "4", "--cache-dir",
+                 str(cache_dir), "--spacing", "0.25", "--no-progress"]) == 0
+    assert load_checkpoint(out)[0].config.episode_progress is True
+    for argv in (["--set", "episode_progress=true"], ["--init", str(first), "--set", "episode_progress"]):
+        with pytest.raises(SystemExit):
+            main(["--bags", str(bag_dir), "--out", str(tmp_path / "bad.pt"), "--steps", "1", *argv])
+
+
 def test_feature_cache_is_reused_and_invalidated(bag_dir, tmp_path):
     policy = DifNavPolicy(small_config())
     data = load_training_data(policy, [bag_dir], tmp_path / "cache")

@@ -177,15 +177,52 @@ def _to_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str
     return {k: v.to(device, non_blocking=True) for k, v in batch.items()}
 
 
+def warm_start(policy: DifNavPolicy, changes: dict) -> DifNavPolicy:
+    """A policy with `changes` to the config of `policy`, holding every weight of `policy`
+    whose name and shape it still has (new modules start fresh, dropped ones are left out).
+    For fine-tuning with an input removed or added, e.g. {"episode_progress": False}."""
+    unknown = sorted(set(changes) - set(policy.config.to_dict()))
+    if unknown:
+        raise ValueError(f"--set: {unknown} are no DifNavConfig fields")
+    config = DifNavConfig.from_dict({**policy.config.to_dict(), **changes})
+    changed = DifNavPolicy(config)
+    own, source = changed.state_dict(), policy.state_dict()
+    reshaped = sorted(k for k in own if k in source and own[k].shape != source[k].shape)
+    if reshaped:
+        raise ValueError(f"--set {changes} changes the shape of {reshaped}: a warm start keeps "
+                         "the architecture's sizes")
+    changed.load_state_dict({k: v for k, v in source.items() if k in own}, strict=False)
+    log.info(f"warm start with {changes}: {len([k for k in own if k in source])} tensors kept, "
+             f"new: {sorted(k for k in own if k not in source) or 'none'}, "
+             f"dropped: {sorted(k for k in source if k not in own) or 'none'}")
+    return changed
+
+
+def parse_config_changes(items: Sequence[str]) -> dict:
+    """["episode_progress=false", "stop_threshold=0.1"] -> {"episode_progress": False, ...}
+    (values are JSON, else strings)."""
+    changes = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--set takes FIELD=VALUE, got {item!r}")
+        try:
+            changes[key] = json.loads(value)
+        except json.JSONDecodeError:
+            changes[key] = value
+    return changes
+
+
 def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[str | os.PathLike],
           out: str | os.PathLike, train_config: TrainConfig | None = None, *,
-          init: str | os.PathLike | None = None, resume: bool = False,
+          init: str | os.PathLike | None = None, init_changes: dict | None = None, resume: bool = False,
           val_bags: Sequence[str | os.PathLike] | None = None,
           log_path: str | os.PathLike | None = None, **overrides) -> Path:
     """Train and write the EMA checkpoint to `out`; returns `out`.
 
     config: preset/JSON/config for a fresh policy (ignored with init or resume: the checkpoint's
-    config is used). init: fine-tune from this checkpoint, keeping its action stats. resume:
+    config is used). init: fine-tune from this checkpoint, keeping its action stats;
+    init_changes: config changes for it (warm_start; ignored when resuming). resume:
     continue from `out` (weights, optimizer, scheduler, EMA, step) to the requested total
     epochs/steps. val_bags: held-out bags measured every val_every steps with the EMA weights
     (loss, waypoint angle, distance error; see training.validation); the curves go to
@@ -228,6 +265,8 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
         policy.load_state_dict(resume_state["model"])
     elif init is not None:
         policy, _ = load_checkpoint(init)
+        if init_changes:
+            policy = warm_start(policy, init_changes)
     else:
         policy = DifNavPolicy(load_config(config if config is not None else "cpu"))
     if settings.distance_loss_weight is not None:
@@ -438,6 +477,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--out", required=True, help="checkpoint to write (.pt)")
     p.add_argument("--config", default=None, help="cpu | paper | path.json (default cpu)")
     p.add_argument("--init", default=None, help="checkpoint to fine-tune (keeps its action stats)")
+    p.add_argument("--set", nargs="+", default=[], metavar="FIELD=VALUE",
+                   help="with --init: change these config fields of the init checkpoint and keep "
+                        "every weight that still fits (e.g. episode_progress=false)")
     p.add_argument("--resume", action="store_true", help="continue from --out")
     p.add_argument("--val-bags", nargs="+", default=None,
                    help="held-out bag directories (e.g. val_seen expert demonstrations) measured "
@@ -446,8 +488,11 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     args = p.parse_args(argv)
     try:
         args.train_config = train_config_from_args(args)
+        args.init_changes = parse_config_changes(args.set)
     except ValueError as error:
         p.error(str(error))
+    if args.init_changes and not args.init:
+        p.error("--set changes the --init checkpoint's config: give --init")
     return args
 
 
@@ -456,8 +501,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     if args.config is not None and (args.init or (args.resume and Path(args.out).exists())):
         log.warning("--config is ignored with --init/--resume: the checkpoint's config is used")
-    train(args.config, args.bags, args.out, args.train_config, init=args.init, resume=args.resume,
-          val_bags=args.val_bags)
+    train(args.config, args.bags, args.out, args.train_config, init=args.init,
+          init_changes=args.init_changes, resume=args.resume, val_bags=args.val_bags)
     return 0
 
 
