@@ -5,7 +5,7 @@ navigator:
   ros__parameters:
     device: cpu                 # torch device: cpu or cuda
     num_samples: 8              # diffusion samples per decision (the medoid is executed)
-    seed: -1                    # sampler seed; -1 = not seeded
+    seed: -1                    # sampler seed, reseeded per instruction; -1 = not seeded
     max_panorama_age: 30.0      # panoramas older than this [s] are not decided on
     max_instruction_chars: 2000 # longer instructions are rejected
     sensor_qos: false           # best-effort, volatile subscriptions for a robot's camera and odometry

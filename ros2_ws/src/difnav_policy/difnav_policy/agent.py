@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+import zlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,6 +40,12 @@ class Decision:
     predicted_distance_m: float  # metres (NaN for the classification stop modes)
     heading_world: float = math.nan  # yaw [rad] to face after the move (turns in place: the new yaw)
     goal_distance_m: float = math.nan  # the auxiliary goal head's distance [m] (NaN without one)
+
+
+def episode_seed(seed: int, instruction: str) -> int:
+    """The sampler seed of one episode, from the run's seed and the instruction: the same in
+    process and in the ROS graph, whatever ran before."""
+    return (int(seed) * 1_000_003 + zlib.crc32(instruction.encode())) % (2 ** 63)
 
 
 # A waypoint closer than this to the agent is a turn in place: it has no direction of its own.

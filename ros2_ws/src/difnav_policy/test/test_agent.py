@@ -164,3 +164,27 @@ def test_resize_views_keeps_values_and_shapes():
     assert small.shape == (12, 32, 32) and small[0, 0, 0] == 2.0 and small[0, 0, -1] == 6.0
     large = resize_views(depth[:, :16, :16], (64, 64))  # enlarging: nearest, no invented depths
     assert set(np.unique(large)) <= {2.0, 6.0}
+
+
+def test_an_episode_seed_makes_the_samples_independent_of_earlier_episodes():
+    from difnav_policy.agent import episode_seed
+
+    config = DifNavConfig(rgb_hw=(16, 16), depth_hw=(16, 16), rgb_input_size=32, depth_input_size=16,
+                          hidden_size=32, num_heads=2, down_dims=(16, 32), diffusion_step_embed_dim=16,
+                          distance_mlp=(16,))
+    torch.manual_seed(0)
+    agent = NavigatorAgent(DifNavPolicy(config), num_samples=3, seed=5, optimize=False)
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 255, (12, 16, 16, 3), dtype=np.uint8)
+    depth = rng.uniform(0.5, 4.0, (12, 16, 16)).astype(np.float32)
+    headings = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+
+    def first_samples(earlier_decisions: int):
+        agent.reset("walk to the sofa")
+        for _ in range(earlier_decisions):
+            agent.decide(rgb, depth, headings, (0.0, 0.0, 0.0, 0.0))
+        agent.reset("go to the kitchen", seed=episode_seed(5, "go to the kitchen"))
+        return agent.decide(rgb, depth, headings, (0.0, 0.0, 0.0, 0.0)).samples_world
+
+    np.testing.assert_array_equal(first_samples(0), first_samples(3))
+    assert episode_seed(5, "a") != episode_seed(5, "b") and episode_seed(5, "a") != episode_seed(6, "a")

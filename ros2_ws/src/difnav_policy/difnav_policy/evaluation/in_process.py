@@ -18,12 +18,12 @@ from __future__ import annotations
 
 import math
 import time
-import zlib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
+from ..agent import episode_seed
 from ..dagger.mixing import Action, DaggerMixer
 from ..data.records import DecisionRecord, EpisodeRecord
 
@@ -48,11 +48,6 @@ class EpisodeOutcome:
     trace: list = field(default_factory=list)  # per decision, with RolloutOptions.trace
     decisions: int = 0
     wall_time_s: float = 0.0
-
-
-def episode_seed(seed: int, episode_id) -> int:
-    """The sampler seed of one episode: stable across processes and episode orders."""
-    return (int(seed) * 1_000_003 + zlib.crc32(str(episode_id).encode())) % (2 ** 63)
 
 
 def _rotate_about(origin, point, angle: float) -> np.ndarray:
@@ -82,7 +77,7 @@ class InProcessRollout:
             # one sampler seed per episode: an episode's decisions do not depend on the episodes
             # before it (subsets reproduce, and a stop-rule replay matches a normal run)
             self.agent.reset(episode.instruction, goal=np.asarray(episode.goal_position, dtype=np.float64),
-                             seed=episode_seed(opts.seed, episode.episode_id))
+                             seed=episode_seed(opts.seed, episode.instruction))
         record = EpisodeRecord(
             episode_id=str(episode.episode_id), scene_id=episode.scene_id,
             trajectory_id=str(episode.trajectory_id), scene_category=episode.scene_category,

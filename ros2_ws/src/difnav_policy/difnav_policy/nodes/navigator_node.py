@@ -23,7 +23,7 @@ from rclpy.time import Time
 from std_msgs.msg import String
 
 from difnav_msgs.msg import EpisodeResult, Panorama
-from difnav_policy.agent import InvalidObservationError, NavigatorAgent
+from difnav_policy.agent import InvalidObservationError, NavigatorAgent, episode_seed
 from difnav_policy.checkpoint import CheckpointError, load_checkpoint
 from difnav_policy.nodes.conversions import (InvalidPanoramaError, panorama_to_arrays,
                                              pose_from_odometry)
@@ -44,7 +44,8 @@ class NavigatorNode(Node):
         self.declare_parameter("num_samples", 8, ParameterDescriptor(
             description="diffusion samples drawn per decision (all published on candidate_waypoints)"))
         self.declare_parameter("seed", -1, ParameterDescriptor(
-            description="seed of the diffusion sampler; -1: nondeterministic"))
+            description="seed of the diffusion sampler, reseeded per instruction so that an "
+                        "episode does not depend on the ones before; -1: nondeterministic"))
         self.declare_parameter("max_panorama_age", 30.0, ParameterDescriptor(
             description="panoramas older than this [s] (by header stamp) are dropped; 0 disables"))
         self.declare_parameter("max_instruction_chars", 2000, ParameterDescriptor(
@@ -101,7 +102,8 @@ class NavigatorNode(Node):
         if len(text) > limit:
             self.get_logger().warning(f"instruction of {len(text)} characters truncated to {limit}")
             text = text[:limit]
-        self.agent.reset(text)
+        seed = self.get_parameter("seed").value
+        self.agent.reset(text, seed=None if seed < 0 else episode_seed(seed, text))
         self.instruction_time = self.get_clock().now()
         self.active = True
         self.decisions = 0
