@@ -78,3 +78,20 @@ def test_the_command_line_writes_the_sweep_and_the_calibration_plot(tmp_path, ca
     assert (tmp_path / "out" / "stop_calibration.png").stat().st_size > 1000
     rows = json.loads((tmp_path / "out" / "stop_rules.json").read_text())
     assert rows[0]["SR"] == 100.0 and "score < 0.15" in capsys.readouterr().out
+
+
+def test_seeds_of_the_same_episodes_are_pooled_and_other_episodes_refused(tmp_path, capsys):
+    def write(name, episodes):
+        path = tmp_path / name
+        path.write_text(json.dumps({"options": {"never_stop": True}, "episodes": episodes}))
+        return str(path)
+
+    hit, miss = [decision(2.0, 0.1)], [decision(6.0, 0.1)]
+    one = write("seed0.json", [episode(hit, trajectory="a"), episode(miss, trajectory="b")])
+    two = write("seed1.json", [episode(hit, trajectory="a"), episode(hit, trajectory="b")])
+    assert main([one, two]) == 0
+    out = capsys.readouterr().out
+    assert "| score < 0.15 | 75.0 (50.0 / 100.0) |" in out and "2 runs pooled" in out
+    other = write("other.json", [episode(hit, trajectory="c")])
+    with pytest.raises(SystemExit):
+        main([one, other])

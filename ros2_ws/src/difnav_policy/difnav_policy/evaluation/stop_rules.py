@@ -12,8 +12,9 @@ Signals of a decision (the trace's keys): the distance head's stop score (normal
 signal, or the mean of both heads' metres, with a threshold, optionally for `consecutive`
 decisions in a row. Choose a rule on a held-out part of train, never on val_seen.
 
-`python -m difnav_policy.evaluation.stop_rules TRACES.json [--out DIR]` prints the sweep (SR with
-its 95 % Wilson interval and routes per rule) and writes stop_rules.md and a PNG of both heads'
+`python -m difnav_policy.evaluation.stop_rules TRACES.json [MORE.json ...] [--out DIR]` prints the
+sweep (SR with its 95 % Wilson interval and routes per rule; several files: sampler seeds of the
+same episodes, pooled, with each run's SR) and writes stop_rules.md and a PNG of both heads'
 predictions against the true distance.
 """
 
@@ -143,7 +144,9 @@ def markdown(results: list[dict], ceiling: float) -> str:
     head = ["rule", "SR", "95 % CI", "stopped", "mean steps", *categories]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in results:
-        cells = [r["rule"], f"{r['SR']:.1f}", f"[{r['SR_low']:.0f}, {r['SR_high']:.0f}]",
+        runs = r.get("SR_runs", [])
+        sr = f"{r['SR']:.1f}" + (" (" + " / ".join(f"{v:.1f}" for v in runs) + ")" if len(runs) > 1 else "")
+        cells = [r["rule"], sr, f"[{r['SR_low']:.0f}, {r['SR_high']:.0f}]",
                  f"{r['stopped']}/{r['episodes']}", f"{r['steps']:.1f}",
                  *[f"{r['per_category'].get(c, math.nan):.1f}" for c in categories]]
         lines.append("| " + " | ".join(cells) + " |")
@@ -176,19 +179,36 @@ def plot_calibration(episodes: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+def evaluate_runs(runs: list[list[dict]], rule: StopRule) -> dict:
+    """The rule on several traced runs of the same episodes (sampler seeds): SR pooled over all
+    runs, with each run's SR; the interval is the pooled Wilson one (runs of one episode are not
+    independent, so it is narrower than the truth, while the seed noise is averaged out)."""
+    pooled = evaluate_rule([e for run in runs for e in run], rule)
+    pooled["SR_runs"] = [evaluate_rule(run, rule)["SR"] for run in runs]
+    return pooled
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m difnav_policy.evaluation.stop_rules",
                                      description=__doc__.split("\n\n")[0])
-    parser.add_argument("traces", type=Path, help="stop_traces.json of an in_process eval --never-stop --trace")
+    parser.add_argument("traces", type=Path, nargs="+",
+                        help="stop_traces.json of in_process eval --never-stop --trace runs (several: "
+                             "other sampler seeds of the same episodes, pooled)")
     parser.add_argument("--out", type=Path, default=None, help="write stop_rules.md/json and the PNG here")
     args = parser.parse_args(argv)
     try:
-        episodes = load_traces(args.traces)
+        runs = [load_traces(path) for path in args.traces]
     except ValueError as error:
         parser.error(str(error))
-    results = sorted((evaluate_rule(episodes, rule) for rule in default_rules(episodes)),
-                     key=lambda r: -r["SR"])
+    ids = [sorted(e["episode_id"] for e in run) for run in runs]
+    if any(other != ids[0] for other in ids[1:]):
+        parser.error("the trace files hold different episodes; pool only seeds of the same episodes")
+    episodes = [e for run in runs for e in run]
+    results = sorted((evaluate_runs(runs, rule) for rule in default_rules(episodes)), key=lambda r: -r["SR"])
     table = markdown(results, oracle_rate(episodes))
+    if len(runs) > 1:
+        table += f"\n{len(runs)} runs pooled; per run, the best rule: " + ", ".join(
+            f"{v:.1f}" for v in results[0]["SR_runs"])
     print(table)
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
