@@ -209,12 +209,12 @@ def main(argv=None) -> int:
     if len(runs) > 1:
         table += f"\n{len(runs)} runs pooled; per run, the best rule: " + ", ".join(
             f"{v:.1f}" for v in results[0]["SR_runs"])
-    print(table)
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / "stop_rules.md").write_text(table + "\n")
         (args.out / "stop_rules.json").write_text(json.dumps(results, indent=1))
         plot_calibration(episodes, args.out / "stop_calibration.png")
+    print(table)
     return 0
 
 
