@@ -1,12 +1,14 @@
 """Copy a trained checkpoint into the package as the bundled default, without its trainer state.
 
-    python scripts/bundle_checkpoint.py RUN_DIR/final.pt [--stop-threshold T] [--description TEXT]
+    python scripts/bundle_checkpoint.py RUN_DIR/final.pt [--stop-threshold T] [--num-samples N] [--description TEXT]
 
 The trainer state (raw weights, optimizer, scheduler, EMA) is what makes `train --resume`
 possible and is 4-5 times the model's size; the bundled copy keeps the EMA weights, config,
 action stats and versions only. Writes ros2_ws/src/difnav_policy/checkpoints/difnav_default.pt.
 --stop-threshold writes a stop threshold chosen on a held-out part of train into the config
-(`in_process eval --stop-threshold` measures one without re-bundling).
+(`in_process eval --stop-threshold` measures one without re-bundling); --num-samples the
+diffusion samples per decision that the navigator draws by default (`--num-samples` of the
+evaluations measures them).
 """
 
 import argparse
@@ -24,6 +26,9 @@ def main(argv=None) -> int:
     parser.add_argument("source", help="a checkpoint written by train")
     parser.add_argument("--stop-threshold", type=float, default=None,
                         help="the config's stop_threshold (normalised distance, stop_mode 'distance')")
+    parser.add_argument("--num-samples", type=int, default=None,
+                        help="the config's num_samples (samples per decision; the medoid is executed)")
+    parser.add_argument("--out", type=Path, default=TARGET, help="where to write (default: the bundled default)")
     parser.add_argument("--description", default="DifNav bundled default (trained on the procedural datasets)")
     args = parser.parse_args(argv)
     payload = torch.load(args.source, map_location="cpu", weights_only=True)
@@ -39,9 +44,13 @@ def main(argv=None) -> int:
                          f"{args.stop_threshold} for stop_mode {config.get('stop_mode')!r}")
         config["stop_threshold"] = float(args.stop_threshold)
         payload["config"] = config
-    TARGET.parent.mkdir(parents=True, exist_ok=True)
-    torch.save(payload, TARGET)
-    print(f"{TARGET} ({TARGET.stat().st_size / 1e6:.1f} MB)")
+    if args.num_samples is not None:
+        if args.num_samples < 1:
+            parser.error(f"--num-samples must be >= 1, got {args.num_samples}")
+        payload["config"] = {**payload["config"], "num_samples": int(args.num_samples)}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(payload, args.out)
+    print(f"{args.out} ({args.out.stat().st_size / 1e6:.1f} MB)")
     return 0
 
 

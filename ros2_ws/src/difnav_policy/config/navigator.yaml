@@ -4,7 +4,7 @@
 navigator:
   ros__parameters:
     device: cpu                 # torch device: cpu or cuda
-    num_samples: 8              # diffusion samples per decision (the medoid is executed)
+    num_samples: 0              # diffusion samples per decision (the medoid is executed); 0: the checkpoint's
     seed: -1                    # sampler seed, reseeded per instruction; -1 = not seeded
     max_panorama_age: 30.0      # panoramas older than this [s] are not decided on
     max_instruction_chars: 2000 # longer instructions are rejected

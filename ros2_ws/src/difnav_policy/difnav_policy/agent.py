@@ -92,11 +92,14 @@ def resize_views(views: np.ndarray, hw) -> np.ndarray:
 
 
 class NavigatorAgent:
-    def __init__(self, policy: DifNavPolicy, device: str = "cpu", num_samples: int = 8, seed: int | None = None,
-                 optimize: bool = True, logger=None):
-        """optimize: trace the U-Net and EfficientNet for speed (a few seconds at the first decision).
+    def __init__(self, policy: DifNavPolicy, device: str = "cpu", num_samples: int | None = None,
+                 seed: int | None = None, optimize: bool = True, logger=None):
+        """num_samples: waypoint samples per decision (None: the checkpoint's config.num_samples).
+        optimize: trace the U-Net and EfficientNet for speed (a few seconds at the first decision).
         logger: anything with info(str) and warning(str), e.g. a ROS node's logger."""
         self.log = log if logger is None else logger
+        if num_samples is None:
+            num_samples = policy.config.num_samples
         if num_samples < 1:
             raise ValueError(f"num_samples must be >= 1, got {num_samples}")
         self.policy = policy.to(device).eval()

@@ -54,7 +54,7 @@ def agent_observation(agent: str, checkpoint: Path | None, width: int | None = N
 
 
 def evaluate(checkpoint: Path, dataset: Path, split: str, out_dir: Path, per_category=None,
-             limit=None, episode_ids=None, plots: int = 6, seed: int = 0, num_samples: int = 8,
+             limit=None, episode_ids=None, plots: int = 6, seed: int = 0, num_samples: int = 0,
              max_steps: int = 0, timeout: float = 600.0, navigator_params=None,
              agent: str = "difnav", width: int | None = None, height: int | None = None) -> dict:
     """agent: "difnav" (the navigator with checkpoint) or a bound ("oracle", "random", "forward":
@@ -125,7 +125,8 @@ def parse_args(argv):
     parser.add_argument("--episode-ids", nargs="*", default=None)
     parser.add_argument("--out", type=Path, default=Path("out/evaluate"))
     parser.add_argument("--plots", type=int, default=6, help="top-down PNGs of the first N episodes")
-    parser.add_argument("--num-samples", type=int, default=8)
+    parser.add_argument("--num-samples", type=int, default=0,
+                        help="diffusion samples per decision (default 0: the checkpoint's num_samples)")
     parser.add_argument("--max-steps", type=int, default=0,
                         help="decisions per episode before it ends (0: the simulator's, DifNav's 75; "
                              f"{LOW_LEVEL_MAX_STEPS} for a discrete-action checkpoint)")

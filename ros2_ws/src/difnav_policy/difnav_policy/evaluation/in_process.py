@@ -221,7 +221,8 @@ def main(argv=None) -> int:
                              "tune it on a held-out part of train, never on val_seen)")
     parser.add_argument("--max-steps", type=int, default=None,
                         help="decisions per episode (default: the simulator's 75, DifNav's limit)")
-    parser.add_argument("--num-samples", type=int, default=8)
+    parser.add_argument("--num-samples", type=int, default=None,
+                        help="diffusion samples per decision (default: the checkpoint's num_samples)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--width", type=int, default=None, help="view size (default: the checkpoint's)")
     parser.add_argument("--plots", type=int, default=6, help="eval: top-down PNGs of the first N episodes")

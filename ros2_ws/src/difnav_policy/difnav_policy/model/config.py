@@ -105,8 +105,8 @@ class DifNavConfig:
             training noise always follows DDPM.
         scheduler: Sampler at inference: "ddpm" or "ddim".
         num_inference_steps: Denoising steps per sample at inference (<= num_train_timesteps).
-        num_samples: Waypoint samples per decision when DifNavPolicy.act is not told otherwise
-            (the navigator passes its own num_samples parameter).
+        num_samples: Waypoint samples per decision when DifNavPolicy.act is not told otherwise,
+            and the navigator's when its num_samples parameter is 0 (its default).
         sample_selection: Which sample is executed: "medoid" (smallest summed distance to the
             others: one from the densest mode, never an average of modes), "first" or "random".
         regression_hidden: Hidden width of the regression head's MLP and of the discrete head's

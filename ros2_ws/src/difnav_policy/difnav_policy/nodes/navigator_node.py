@@ -41,8 +41,9 @@ class NavigatorNode(Node):
             description="DifNav checkpoint (.pt) written by `difnav_policy train`"))
         self.declare_parameter("device", "cpu", ParameterDescriptor(
             description="torch device: cpu or cuda"))
-        self.declare_parameter("num_samples", 8, ParameterDescriptor(
-            description="diffusion samples drawn per decision (all published on candidate_waypoints)"))
+        self.declare_parameter("num_samples", 0, ParameterDescriptor(
+            description="diffusion samples drawn per decision (all published on candidate_waypoints; "
+                        "the medoid is executed); 0: the checkpoint's num_samples"))
         self.declare_parameter("seed", -1, ParameterDescriptor(
             description="seed of the diffusion sampler, reseeded per instruction so that an "
                         "episode does not depend on the ones before; -1: nondeterministic"))
@@ -66,7 +67,7 @@ class NavigatorNode(Node):
                              "the goal, which a robot does not have; evaluate it in process")
         seed = self.get_parameter("seed").value
         self.agent = NavigatorAgent(policy, device=device,
-                                    num_samples=self.get_parameter("num_samples").value,
+                                    num_samples=self.get_parameter("num_samples").value or None,
                                     seed=None if seed < 0 else seed, logger=self.get_logger())
         self.get_logger().info(f"loaded checkpoint {path} ({extra.get('description', 'DifNav')}) "
                                f"on {device}")
