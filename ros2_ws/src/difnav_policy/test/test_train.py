@@ -299,3 +299,27 @@ def test_frozen_depth_cnn_keeps_its_weights_and_encodes_the_views_once(bag_dir, 
     a = fixed_noise_loss(after, images.batch(picks))
     b = fixed_noise_loss(after, features.batch(picks))
     assert a == pytest.approx(b, rel=1e-5)
+
+
+def test_train_only_the_distance_head_keeps_every_other_weight(bag_dir, cache_dir, tmp_path):
+    from difnav_policy.training.config import TrainConfig, TrainConfigError
+    from difnav_policy.training.train import parse_args
+
+    base = train(small_config(), [bag_dir], tmp_path / "base.pt", steps=2, batch_size=4,
+                 cache_dir=cache_dir, progress=False)
+    with pytest.raises(ValueError, match="needs init or resume"):
+        train(small_config(), [bag_dir], tmp_path / "x.pt", steps=1, cache_dir=cache_dir,
+              progress=False, train_only=("distance_head",))
+    with pytest.raises(ValueError, match="no \\['goal_head'\\]"):
+        train(None, [bag_dir], tmp_path / "x.pt", init=base, steps=1, cache_dir=cache_dir,
+              progress=False, train_only=("goal_head",))
+    with pytest.raises(TrainConfigError, match="train_only must name"):
+        TrainConfig(steps=1, train_only=("unet",)).validate()
+    assert parse_args(["--bags", "b", "--out", "o.pt", "--steps", "1", "--train-only",
+                       "distance_head"]).train_config.train_only == ("distance_head",)
+
+    head = train(None, [bag_dir], tmp_path / "head.pt", init=base, steps=4, batch_size=4, lr=1e-2,
+                 cache_dir=cache_dir, progress=False, train_only=("distance_head",))
+    before, after = load_checkpoint(base)[0].state_dict(), load_checkpoint(head)[0].state_dict()
+    changed = sorted(k for k in before if not torch.equal(before[k], after[k]))
+    assert changed and all(k.startswith("distance_head.") for k in changed), changed

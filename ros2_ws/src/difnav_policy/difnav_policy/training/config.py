@@ -22,6 +22,10 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
 
+# DifNavPolicy's top-level modules, the units TrainConfig.train_only can train alone.
+TRAINABLE_MODULES = ("state_encoder", "action_head", "distance_head", "goal_head")
+
+
 class TrainConfigError(ValueError):
     """An invalid TrainConfig field (None: the epochs/steps pair)."""
 
@@ -68,6 +72,12 @@ class TrainConfig:
             the CNN on each panorama. Needs init or resume (a frozen random CNN is useless), the
             depth encoder "cnn" and the packed batches (one process, num_workers 0). Default
             False.
+        train_only: Train only these top-level modules of the policy (DifNavPolicy's
+            state_encoder, action_head, distance_head, goal_head) and keep every other weight
+            of init or resume fixed, in eval mode (no dropout). For fine-tuning one head on new
+            states without moving the rest: e.g. ("distance_head",) re-fits the stop on the
+            policy's own rollouts while the motion, and so every trajectory for a given sampler
+            seed, stays exactly as it was. Needs init or resume. Default None: train everything.
         seed: Seed of torch and numpy (rank r of torchrun uses seed + r) and of the sample
             order; >= 0. Same seed, data and settings: the same run on the same device. Default 0.
         device: Torch device, e.g. "cpu", "cuda", "cuda:1". Default None: "cuda" when available,
@@ -97,6 +107,7 @@ class TrainConfig:
     spacing: float | None = None
     hard_decision_weight: float = 1.0
     freeze_depth_cnn: bool = False
+    train_only: tuple[str, ...] | None = None
     seed: int = 0
     device: str | None = None
     num_threads: int | None = None
@@ -110,6 +121,8 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if isinstance(self.cache_dir, os.PathLike):  # a Path is kept as its string: JSON-able
             object.__setattr__(self, "cache_dir", os.fspath(self.cache_dir))
+        if isinstance(self.train_only, list):  # from JSON or argparse's nargs
+            object.__setattr__(self, "train_only", tuple(self.train_only))
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:
@@ -139,6 +152,12 @@ class TrainConfig:
         if not isinstance(self.freeze_depth_cnn, bool):
             raise TrainConfigError(f"freeze_depth_cnn must be True or False, got "
                                    f"{self.freeze_depth_cnn!r}", "freeze_depth_cnn")
+        if self.train_only is not None:
+            modules = self.train_only
+            if (not isinstance(modules, tuple) or not modules
+                    or any(m not in TRAINABLE_MODULES for m in modules)):
+                raise TrainConfigError(f"train_only must name one or more of {list(TRAINABLE_MODULES)}, "
+                                       f"got {modules!r}", "train_only")
         _integer(self, "seed", 0)
         if self.device is not None:
             import torch
@@ -214,6 +233,9 @@ _FLAGS: dict[str, tuple[dict[str, Any], str]] = {
                                               "often than straight-on ones (default %(default)s)"),
     "freeze_depth_cnn": ({"action": "store_true"}, "keep the depth CNN of --init/--resume fixed and "
                                                    "encode the cached depth views once"),
+    "train_only": ({"nargs": "+", "choices": TRAINABLE_MODULES, "metavar": "MODULE"},
+                   "train only these modules of --init/--resume (state_encoder, action_head, "
+                   "distance_head, goal_head); the rest stays fixed"),
     "seed": ({"type": int}, "seed of the weights' init, the sample order and the noise "
                             "(default %(default)s)"),
     "device": ({}, "cpu | cuda | cuda:N (default: cuda when available, else cpu)"),

@@ -198,6 +198,28 @@ def warm_start(policy: DifNavPolicy, changes: dict) -> DifNavPolicy:
     return changed
 
 
+def freeze_all_but(policy: DifNavPolicy, modules: Sequence[str] | None, trained: bool) -> list[nn.Module]:
+    """TrainConfig.train_only: keep every top-level module but `modules` fixed; returns the
+    frozen ones (to be kept in eval mode while training). trained: the policy comes from init or
+    resume (fixing random weights would be useless)."""
+    if not modules:
+        return []
+    if not trained:
+        raise ValueError("train_only needs init or resume: trained weights to keep fixed")
+    missing = [m for m in modules if getattr(policy, m, None) is None]
+    if missing:
+        raise ValueError(f"train_only: the policy has no {missing} (goal_head exists only with "
+                         "goal_auxiliary_weight > 0)")
+    frozen = []
+    for name, module in policy.named_children():
+        if name not in modules:
+            module.requires_grad_(False)
+            frozen.append(module)
+    log.info("training only %s; fixed: %s", list(modules), [n for n, _ in policy.named_children()
+                                                          if n not in modules])
+    return frozen
+
+
 def parse_config_changes(items: Sequence[str]) -> dict:
     """["episode_progress=false", "stop_threshold=0.1"] -> {"episode_progress": False, ...}
     (values are JSON, else strings)."""
@@ -348,6 +370,7 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
         depth_cnn.requires_grad_(False)
         packed.encode_depth(depth_cnn)  # held-out batches keep their images: same features
         log.info("depth CNN frozen: %d cached depth views encoded once", int(packed.tables["depth"].shape[0]))
+    frozen_modules = freeze_all_but(policy, settings.train_only, init is not None or resume_state is not None)
     trainable = [p for p in policy.parameters() if p.requires_grad]
     optimizer = make_optimizer(trainable, settings.lr, settings.weight_decay)
     scheduler = get_cosine_schedule_with_warmup(optimizer, warmup_steps, total_steps)
@@ -410,6 +433,8 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
     if dev.type == "cpu":
         keep_freed_memory()  # after the data is loaded: only the steps' activations stay cached
     policy.train()
+    for module in frozen_modules:
+        module.eval()
     bar = tqdm(total=total_steps, initial=step, disable=not settings.progress or rank != 0,
                desc="train", dynamic_ncols=True)
     t0 = time.perf_counter()
