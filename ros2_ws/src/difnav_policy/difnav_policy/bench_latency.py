@@ -151,7 +151,7 @@ def bench_config(name: str, repeats: int, num_samples: int, jit: bool, reference
             "state_encoder": lambda: policy.state(batch),
             "sampling": lambda: select_sample(policy.action_head.sample(s, num_samples, gen),
                                               config.sample_selection, gen) if head is not None else None,
-            "distance_head": lambda: policy.distance_head.decide(policy.distance_head(s)),
+            "distance_head": lambda: policy.distance_head.decide(policy.stop_logit(batch, s)),
         }
         # Interleaved: every repeat times each mode once, so slow phases of a loaded machine hit both.
         times = {m: {"decision": [], **{p: [] for p in parts_fn}} for m in modes}

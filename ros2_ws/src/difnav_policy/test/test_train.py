@@ -323,3 +323,34 @@ def test_train_only_the_distance_head_keeps_every_other_weight(bag_dir, cache_di
     before, after = load_checkpoint(base)[0].state_dict(), load_checkpoint(head)[0].state_dict()
     changed = sorted(k for k in before if not torch.equal(before[k], after[k]))
     assert changed and all(k.startswith("distance_head.") for k in changed), changed
+
+
+def test_a_stop_encoder_starts_as_the_state_encoder_and_trains_alone(bag_dir, cache_dir, tmp_path):
+    from difnav_policy.data.features import PackedSamples
+    from difnav_policy.training.train import warm_start
+
+    base = train(small_config(), [bag_dir], tmp_path / "base.pt", steps=2, batch_size=4,
+                 cache_dir=cache_dir, progress=False)
+    source = load_checkpoint(base)[0]
+    branched = warm_start(source, {"stop_encoder": True})
+    assert source.stop_encoder is None and branched.stop_encoder is not None
+    data = load_training_data(source, [bag_dir], cache_dir)
+    batch = PackedSamples(data.dataset).batch(list(range(4)))
+    # Before any training the branch changes nothing: the same stop, the same motion.
+    a = source.act(batch, num_samples=3, generator=torch.Generator().manual_seed(0))
+    b = branched.act(batch, num_samples=3, generator=torch.Generator().manual_seed(0))
+    assert torch.allclose(a.predicted_distance, b.predicted_distance, atol=1e-6)
+    assert torch.allclose(a.samples, b.samples, atol=1e-6)
+
+    stop = train(None, [bag_dir], tmp_path / "stop.pt", init=base, init_changes={"stop_encoder": True},
+                 steps=4, batch_size=4, lr=1e-2, cache_dir=cache_dir, progress=False,
+                 train_only=("stop_encoder", "distance_head"), freeze_depth_cnn=True)
+    trained = load_checkpoint(stop)[0]
+    before, after = source.state_dict(), trained.state_dict()
+    assert all(torch.equal(before[k], after[k]) for k in before if not k.startswith("distance_head."))
+    moved = [k for k in after if k.startswith("stop_encoder.")
+             and not torch.equal(after[k], before[k.replace("stop_encoder.", "state_encoder.", 1)])]
+    assert moved and not any(".depth_cnn." in k for k in moved)
+    c = trained.act(batch, num_samples=3, generator=torch.Generator().manual_seed(0))
+    assert torch.allclose(a.samples, c.samples, atol=1e-6)  # the motion is untouched
+    assert not torch.allclose(a.predicted_distance, c.predicted_distance)

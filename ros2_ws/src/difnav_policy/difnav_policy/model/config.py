@@ -129,6 +129,14 @@ class DifNavConfig:
         stop_pos_weight: BCE weight of the rare positive (stop) label in
             "weighted_classification".
         distance_mlp: Hidden widths of the distance head's ReLU MLP from S_t to one logit.
+        stop_encoder: Not in the paper: the distance head reads its own state encoder (the same
+            architecture as the action head's, model/state_encoder.py) instead of the action
+            head's S_t. Session 8 measured why: a distance head re-fitted on the policy's own
+            states with S_t fixed predicted 4-5 m whatever the true distance (the state, trained
+            for the motion, does not carry the distance to the goal there). With its own encoder
+            the stop can be trained on such states without moving the motion. A warm start that
+            turns it on copies the state encoder's weights into it. Costs a second state-encoder
+            pass per decision. Default False.
         distance_loss_weight: lambda in L = L_action + lambda * L_distance.
         goal_auxiliary_weight: Not in the paper: weight of an auxiliary training loss in which
             an MLP on S_t (model/goal_head.py) predicts the goal's bearing and distance in the
@@ -202,6 +210,7 @@ class DifNavConfig:
     stop_pos_weight: float = 10.0
     distance_mlp: tuple[int, ...] = (64, 16)
     distance_loss_weight: float = 1e-4
+    stop_encoder: bool = False
 
     # Auxiliary goal head (training only; not in the paper).
     goal_auxiliary_weight: float = 0.0

@@ -69,6 +69,8 @@ class DifNavPolicy(nn.Module):
         else:
             self.action_head = RegressionHead(config.hidden_size, config.horizon, 2, config.regression_hidden)
         self.distance_head = DistanceHead(config)
+        # Not in the paper (config.stop_encoder): the distance head's own state encoder.
+        self.stop_encoder = StateEncoder(config, rgb_dim, depth_dim) if config.stop_encoder else None
         # Training-only auxiliary head; absent (and so not in the state_dict) at weight 0.
         self.goal_head = GoalHead(config) if config.goal_auxiliary_weight > 0 else None
         spacing = 1.1 * config.waypoint_spacing
@@ -168,6 +170,12 @@ class DifNavPolicy(nn.Module):
         """S_t [B, hidden_size]."""
         return self.state_encoder(self._to_device(batch))
 
+    def stop_logit(self, batch: dict[str, torch.Tensor], s: torch.Tensor) -> torch.Tensor:
+        """The distance head's logit [B] on S_t, or on the stop encoder's state when the config has one."""
+        if self.stop_encoder is not None:
+            s = self.stop_encoder(self._to_device(batch))
+        return self.distance_head(s)
+
     def compute_loss(self, batch: dict[str, torch.Tensor], generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
         """L = L_WP + lambda * L_dist (+ goal_auxiliary_weight * L_goal). Keys: pano_rgb,
         pano_depth [B, 1+H, V, ...], history_mask, history_geometry, headings, instr_tokens,
@@ -185,7 +193,7 @@ class DifNavPolicy(nn.Module):
             action_loss = self.action_head.loss(s, action, batch["stop"])
         else:
             action_loss = self.action_head.loss(s, self.normalise_action(action), generator=generator)
-        dist_loss = self.distance_head.loss(self.distance_head(s), batch["distance"], batch["stop"])
+        dist_loss = self.distance_head.loss(self.stop_logit(batch, s), batch["distance"], batch["stop"])
         loss = action_loss + self.config.distance_loss_weight * dist_loss
         out = {"diffusion": action_loss.detach(), "distance": dist_loss.detach()}
         if self.goal_head is not None:
@@ -205,12 +213,12 @@ class DifNavPolicy(nn.Module):
         try:
             s = self.state(batch)
             if isinstance(self.action_head, DiscreteActionHead):
-                return self._act_discrete(s, n)
+                return self._act_discrete(batch, s, n)
             samples_norm = self.action_head.sample(s, n, generator=generator)
             samples = self.unnormalise_action(samples_norm)
             idx = select_sample(samples, self.config.sample_selection, generator=generator)
             chosen = samples[torch.arange(samples.shape[0], device=samples.device), idx]
-            metres, score, stop = self.distance_head.decide(self.distance_head(s))
+            metres, score, stop = self.distance_head.decide(self.stop_logit(batch, s))
             goal_distance = self._goal_distance(s)
         finally:
             self.train(was_training)
@@ -223,12 +231,12 @@ class DifNavPolicy(nn.Module):
             return None
         return self.goal_head(s)[:, 2].clamp(0.0, 1.0) * GOAL_SCALE_M
 
-    def _act_discrete(self, s: torch.Tensor, n: int) -> ActOutput:
+    def _act_discrete(self, batch: dict[str, torch.Tensor], s: torch.Tensor, n: int) -> ActOutput:
         """The classifier's action; STOP ends the episode (as CMA), the distance head only
         reports. The one action fills every sample slot."""
         actions, offset, turn, margin = self.action_head.act(s)
         chosen = offset[:, None]
-        metres, _, _ = self.distance_head.decide(self.distance_head(s))
+        metres, _, _ = self.distance_head.decide(self.stop_logit(batch, s))
         return ActOutput(chosen[:, None].expand(-1, n, -1, -1).contiguous(), chosen, metres,
                          actions == STOP, margin, 0.0, turn, self._goal_distance(s))
 

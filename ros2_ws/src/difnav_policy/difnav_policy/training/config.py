@@ -23,7 +23,7 @@ from typing import Any, Iterable, Mapping
 
 
 # DifNavPolicy's top-level modules, the units TrainConfig.train_only can train alone.
-TRAINABLE_MODULES = ("state_encoder", "action_head", "distance_head", "goal_head")
+TRAINABLE_MODULES = ("state_encoder", "action_head", "distance_head", "goal_head", "stop_encoder")
 
 
 class TrainConfigError(ValueError):
@@ -73,11 +73,12 @@ class TrainConfig:
             depth encoder "cnn" and the packed batches (one process, num_workers 0). Default
             False.
         train_only: Train only these top-level modules of the policy (DifNavPolicy's
-            state_encoder, action_head, distance_head, goal_head) and keep every other weight
-            of init or resume fixed, in eval mode (no dropout). For fine-tuning one head on new
-            states without moving the rest: e.g. ("distance_head",) re-fits the stop on the
-            policy's own rollouts while the motion, and so every trajectory for a given sampler
-            seed, stays exactly as it was. Needs init or resume. Default None: train everything.
+            state_encoder, action_head, distance_head, goal_head, stop_encoder) and keep every
+            other weight of init or resume fixed, in eval mode (no dropout). For fine-tuning the
+            stop on new states without moving the rest: e.g. ("stop_encoder", "distance_head")
+            re-fits it on the policy's own rollouts while the motion, and so every trajectory
+            for a given sampler seed, stays exactly as it was. Needs init or resume. Default
+            None: train everything.
         seed: Seed of torch and numpy (rank r of torchrun uses seed + r) and of the sample
             order; >= 0. Same seed, data and settings: the same run on the same device. Default 0.
         device: Torch device, e.g. "cpu", "cuda", "cuda:1". Default None: "cuda" when available,
@@ -235,7 +236,7 @@ _FLAGS: dict[str, tuple[dict[str, Any], str]] = {
                                                    "encode the cached depth views once"),
     "train_only": ({"nargs": "+", "choices": TRAINABLE_MODULES, "metavar": "MODULE"},
                    "train only these modules of --init/--resume (state_encoder, action_head, "
-                   "distance_head, goal_head); the rest stays fixed"),
+                   "distance_head, goal_head, stop_encoder); the rest stays fixed"),
     "seed": ({"type": int}, "seed of the weights' init, the sample order and the noise "
                             "(default %(default)s)"),
     "device": ({}, "cpu | cuda | cuda:N (default: cuda when available, else cpu)"),

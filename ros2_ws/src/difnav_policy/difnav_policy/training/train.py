@@ -192,6 +192,10 @@ def warm_start(policy: DifNavPolicy, changes: dict) -> DifNavPolicy:
         raise ValueError(f"--set {changes} changes the shape of {reshaped}: a warm start keeps "
                          "the architecture's sizes")
     changed.load_state_dict({k: v for k, v in source.items() if k in own}, strict=False)
+    if changed.stop_encoder is not None and policy.stop_encoder is None:
+        # A new stop encoder starts as the state encoder it branches from, not from random weights.
+        changed.stop_encoder.load_state_dict(policy.state_encoder.state_dict())
+        log.info("stop encoder initialised from the state encoder")
     log.info(f"warm start with {changes}: {len([k for k in own if k in source])} tensors kept, "
              f"new: {sorted(k for k in own if k not in source) or 'none'}, "
              f"dropped: {sorted(k for k in source if k not in own) or 'none'}")
@@ -368,6 +372,14 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
         if packed is None:
             raise ValueError("freeze_depth_cnn needs the packed batches (one process, num_workers 0)")
         depth_cnn.requires_grad_(False)
+        if policy.stop_encoder is not None:
+            # The cached views are encoded once for both encoders: they must share the CNN's weights.
+            stop_cnn = policy.stop_encoder.depth_cnn
+            if any(not torch.equal(a, b) for a, b in zip(depth_cnn.state_dict().values(),
+                                                         stop_cnn.state_dict().values())):
+                raise ValueError("freeze_depth_cnn: the stop encoder's depth CNN differs from the "
+                                 "state encoder's, so one encoding cannot serve both")
+            stop_cnn.requires_grad_(False)
         packed.encode_depth(depth_cnn)  # held-out batches keep their images: same features
         log.info("depth CNN frozen: %d cached depth views encoded once", int(packed.tables["depth"].shape[0]))
     frozen_modules = freeze_all_but(policy, settings.train_only, init is not None or resume_state is not None)
