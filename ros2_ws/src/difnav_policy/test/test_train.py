@@ -354,3 +354,22 @@ def test_a_stop_encoder_starts_as_the_state_encoder_and_trains_alone(bag_dir, ca
     c = trained.act(batch, num_samples=3, generator=torch.Generator().manual_seed(0))
     assert torch.allclose(a.samples, c.samples, atol=1e-6)  # the motion is untouched
     assert not torch.allclose(a.predicted_distance, c.predicted_distance)
+
+
+def test_fresh_modules_start_from_new_weights(bag_dir, cache_dir, tmp_path):
+    from difnav_policy.training.train import parse_args, warm_start
+
+    base = train(small_config(), [bag_dir], tmp_path / "base.pt", steps=2, batch_size=4,
+                 cache_dir=cache_dir, progress=False)
+    source = load_checkpoint(base)[0]
+    torch.manual_seed(1)
+    fresh = warm_start(source, {}, fresh=("action_head",))
+    before, after = source.state_dict(), fresh.state_dict()
+    assert all(torch.equal(before[k], after[k]) for k in before if not k.startswith("action_head."))
+    assert not all(torch.equal(before[k], after[k]) for k in before if k.startswith("action_head."))
+    with pytest.raises(ValueError, match="no module"):
+        warm_start(source, {}, fresh=("goal_head",))
+    with pytest.raises(SystemExit):
+        parse_args(["--bags", "b", "--out", "o.pt", "--steps", "1", "--fresh", "action_head"])
+    assert parse_args(["--bags", "b", "--out", "o.pt", "--steps", "1", "--init", "i.pt", "--fresh",
+                       "action_head"]).fresh == ["action_head"]

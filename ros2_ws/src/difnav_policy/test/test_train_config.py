@@ -181,7 +181,8 @@ def test_train_main_passes_the_config(monkeypatch):
                               "--val-bags", "v", "--config", "cpu"]) == 0
     (positional, keywords), = calls
     assert positional == ("cpu", ["a"], "o.pt", TrainConfig(steps=4, lr=2e-4))
-    assert keywords == {"init": None, "init_changes": {}, "resume": False, "val_bags": ["v"]}
+    assert keywords == {"init": None, "init_changes": {}, "init_fresh": (), "resume": False,
+                        "val_bags": ["v"]}
 
 
 def old_rounds_train_flags(argv):

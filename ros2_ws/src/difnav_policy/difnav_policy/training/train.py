@@ -32,7 +32,7 @@ from ..data.records import EpisodeRecord
 from ..data.samples import TrainingSample, build_samples
 from ..model.config import DifNavConfig
 from ..model.policy import DifNavPolicy
-from .config import TrainConfig, add_train_arguments, train_config_from_args
+from .config import TRAINABLE_MODULES, TrainConfig, add_train_arguments, train_config_from_args
 
 log = logging.getLogger(__name__)
 
@@ -177,22 +177,28 @@ def _to_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str
     return {k: v.to(device, non_blocking=True) for k, v in batch.items()}
 
 
-def warm_start(policy: DifNavPolicy, changes: dict) -> DifNavPolicy:
+def warm_start(policy: DifNavPolicy, changes: dict, fresh: Sequence[str] = ()) -> DifNavPolicy:
     """A policy with `changes` to the config of `policy`, holding every weight of `policy`
     whose name and shape it still has (new modules start fresh, dropped ones are left out).
-    For fine-tuning with an input removed or added, e.g. {"episode_progress": False}."""
+    For fine-tuning with an input removed or added, e.g. {"episode_progress": False}. fresh:
+    top-level modules (e.g. "action_head") that start from new random weights all the same, for
+    comparing heads trained on one fixed state encoder."""
     unknown = sorted(set(changes) - set(policy.config.to_dict()))
     if unknown:
         raise ValueError(f"--set: {unknown} are no DifNavConfig fields")
     config = DifNavConfig.from_dict({**policy.config.to_dict(), **changes})
     changed = DifNavPolicy(config)
-    own, source = changed.state_dict(), policy.state_dict()
+    missing = [m for m in fresh if getattr(changed, m, None) is None]
+    if missing:
+        raise ValueError(f"--fresh: the policy has no module {missing}")
+    own = changed.state_dict()
+    source = {k: v for k, v in policy.state_dict().items() if k.split(".")[0] not in fresh}
     reshaped = sorted(k for k in own if k in source and own[k].shape != source[k].shape)
     if reshaped:
         raise ValueError(f"--set {changes} changes the shape of {reshaped}: a warm start keeps "
                          "the architecture's sizes")
     changed.load_state_dict({k: v for k, v in source.items() if k in own}, strict=False)
-    if changed.stop_encoder is not None and policy.stop_encoder is None:
+    if changed.stop_encoder is not None and policy.stop_encoder is None and "stop_encoder" not in fresh:
         # A new stop encoder starts as the state encoder it branches from, not from random weights.
         changed.stop_encoder.load_state_dict(policy.state_encoder.state_dict())
         log.info("stop encoder initialised from the state encoder")
@@ -241,14 +247,16 @@ def parse_config_changes(items: Sequence[str]) -> dict:
 
 def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[str | os.PathLike],
           out: str | os.PathLike, train_config: TrainConfig | None = None, *,
-          init: str | os.PathLike | None = None, init_changes: dict | None = None, resume: bool = False,
+          init: str | os.PathLike | None = None, init_changes: dict | None = None,
+          init_fresh: Sequence[str] = (), resume: bool = False,
           val_bags: Sequence[str | os.PathLike] | None = None,
           log_path: str | os.PathLike | None = None, **overrides) -> Path:
     """Train and write the EMA checkpoint to `out`; returns `out`.
 
     config: preset/JSON/config for a fresh policy (ignored with init or resume: the checkpoint's
     config is used). init: fine-tune from this checkpoint, keeping its action stats;
-    init_changes: config changes for it (warm_start; ignored when resuming). resume:
+    init_changes: config changes for it (warm_start; ignored when resuming); init_fresh: its
+    top-level modules that start from random weights (warm_start's fresh). resume:
     continue from `out` (weights, optimizer, scheduler, EMA, step) to the requested total
     epochs/steps. val_bags: held-out bags measured every val_every steps with the EMA weights
     (loss, waypoint angle, distance error; see training.validation); the curves go to
@@ -291,8 +299,8 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
         policy.load_state_dict(resume_state["model"])
     elif init is not None:
         policy, _ = load_checkpoint(init)
-        if init_changes:
-            policy = warm_start(policy, init_changes)
+        if init_changes or init_fresh:
+            policy = warm_start(policy, init_changes or {}, init_fresh)
     else:
         policy = DifNavPolicy(load_config(config if config is not None else "cpu"))
     if settings.distance_loss_weight is not None:
@@ -517,6 +525,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--set", nargs="+", default=[], metavar="FIELD=VALUE",
                    help="with --init: change these config fields of the init checkpoint and keep "
                         "every weight that still fits (e.g. episode_progress=false)")
+    p.add_argument("--fresh", nargs="+", default=[], metavar="MODULE", choices=TRAINABLE_MODULES,
+                   help="with --init: these modules start from random weights (e.g. action_head, "
+                        "to train a new head on the checkpoint's state encoder)")
     p.add_argument("--resume", action="store_true", help="continue from --out")
     p.add_argument("--val-bags", nargs="+", default=None,
                    help="held-out bag directories (e.g. val_seen expert demonstrations) measured "
@@ -530,6 +541,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         p.error(str(error))
     if args.init_changes and not args.init:
         p.error("--set changes the --init checkpoint's config: give --init")
+    if args.fresh and not args.init:
+        p.error("--fresh re-initialises modules of the --init checkpoint: give --init")
     return args
 
 
@@ -539,7 +552,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.config is not None and (args.init or (args.resume and Path(args.out).exists())):
         log.warning("--config is ignored with --init/--resume: the checkpoint's config is used")
     train(args.config, args.bags, args.out, args.train_config, init=args.init,
-          init_changes=args.init_changes, resume=args.resume, val_bags=args.val_bags)
+          init_changes=args.init_changes, init_fresh=tuple(args.fresh), resume=args.resume,
+          val_bags=args.val_bags)
     return 0
 
 
