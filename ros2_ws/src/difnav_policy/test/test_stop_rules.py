@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from difnav_policy.evaluation.stop_rules import (StopRule, evaluate_rule, first_stop, load_traces, main,
-                                                  oracle_rate, replay)
+from difnav_policy.evaluation.stop_rules import (StopRule, calibration, evaluate_rule, first_stop,
+                                                  load_traces, main, oracle_rate, replay)
 
 
 def decision(true_m, score, goal_m=math.nan):
@@ -95,3 +95,14 @@ def test_seeds_of_the_same_episodes_are_pooled_and_other_episodes_refused(tmp_pa
     other = write("other.json", [episode(hit, trajectory="c")])
     with pytest.raises(SystemExit):
         main([one, other])
+
+
+def test_calibration_tells_a_head_that_tracks_the_goal_from_one_that_does_not():
+    episodes = [episode([decision(8.0, 0.8, 0.5), decision(5.0, 0.5, 0.4), decision(1.0, 0.1, 0.5)]),
+                episode([decision(9.0, 0.9, 0.6), decision(2.0, 0.2, 0.3)], trajectory="b")]
+    c = calibration(episodes)
+    assert c["distance_head_m"]["r"] > 0.99 and c["distance_head_m"]["decisions"] == 5
+    assert c["distance_head_m"]["median_near_m"] == pytest.approx(1.5)  # 1.0 and 2.0 m predicted
+    assert c["distance_head_m"]["median_far_m"] == pytest.approx(8.5)
+    assert abs(c["goal_head_m"]["r"]) < 0.9 and c["goal_head_m"]["median_far_m"] == pytest.approx(0.55)
+    assert "goal_head_m" not in calibration([episode([decision(8.0, 0.8), decision(1.0, 0.1)])])

@@ -14,8 +14,9 @@ decisions in a row. Choose a rule on a held-out part of train, never on val_seen
 
 `python -m difnav_policy.evaluation.stop_rules TRACES.json [MORE.json ...] [--out DIR]` prints the
 sweep (SR with its 95 % Wilson interval and routes per rule; several files: sampler seeds of the
-same episodes, pooled, with each run's SR) and writes stop_rules.md and a PNG of both heads'
-predictions against the true distance.
+same episodes, pooled, with each run's SR) and each head's calibration (r with the true distance,
+median prediction near and far), and writes stop_rules.md and a PNG of both heads' predictions
+against the true distance.
 """
 
 from __future__ import annotations
@@ -115,6 +116,27 @@ def oracle_rate(episodes: list[dict]) -> float:
     return 100.0 * hits / max(len(episodes), 1)
 
 
+def calibration(episodes: list[dict]) -> dict[str, dict]:
+    """How well each head's metres track the true distance, over every traced decision: Pearson
+    r, and the median prediction within the success radius and beyond twice it. A head that
+    reads progress instead of the goal shows the same low medians near and far (session 7)."""
+    decisions = [(d, float(e["success_radius_m"])) for e in episodes for d in e["decisions"]]
+    true = np.array([float(d["distance_to_goal_m"]) for d, _ in decisions])
+    radius = np.array([r for _, r in decisions])
+    out = {}
+    for signal in ("distance_head_m", "goal_head_m"):
+        predicted = np.concatenate([signal_values(e["decisions"], signal) for e in episodes]) if episodes else np.array([])
+        ok = np.isfinite(predicted)
+        if ok.sum() < 2:
+            continue
+        near, far = ok & (true <= radius), ok & (true > 2 * radius)
+        r = np.corrcoef(predicted[ok], true[ok])[0, 1] if np.std(predicted[ok]) > 0 else math.nan
+        out[signal] = {"r": float(r), "decisions": int(ok.sum()),
+                       "median_near_m": float(np.median(predicted[near])) if near.any() else math.nan,
+                       "median_far_m": float(np.median(predicted[far])) if far.any() else math.nan}
+    return out
+
+
 def default_rules(episodes: list[dict]) -> list[StopRule]:
     """The sweep: each available signal over a threshold grid, once and twice in a row."""
     have = {s for s in SIGNALS if any(np.isfinite(signal_values(e["decisions"], s)).any() for e in episodes)}
@@ -206,6 +228,10 @@ def main(argv=None) -> int:
     episodes = [e for run in runs for e in run]
     results = sorted((evaluate_runs(runs, rule) for rule in default_rules(episodes)), key=lambda r: -r["SR"])
     table = markdown(results, oracle_rate(episodes))
+    for signal, c in calibration(episodes).items():
+        table += (f"\n{signal}: r {c['r']:.2f} with the true distance; median prediction "
+                  f"{c['median_near_m']:.2f} m within the success radius, {c['median_far_m']:.2f} m "
+                  f"beyond twice it ({c['decisions']} decisions).")
     if len(runs) > 1:
         table += f"\n{len(runs)} runs pooled; per run, the best rule: " + ", ".join(
             f"{v:.1f}" for v in results[0]["SR_runs"])
