@@ -301,7 +301,7 @@ def test_frozen_depth_cnn_keeps_its_weights_and_encodes_the_views_once(bag_dir, 
     assert a == pytest.approx(b, rel=1e-5)
 
 
-def test_train_only_the_distance_head_keeps_every_other_weight(bag_dir, cache_dir, tmp_path):
+def test_train_only_the_distance_head_keeps_every_other_weight(bag_dir, cache_dir, tmp_path, monkeypatch):
     from difnav_policy.training.config import TrainConfig, TrainConfigError
     from difnav_policy.training.train import parse_args
 
@@ -318,8 +318,20 @@ def test_train_only_the_distance_head_keeps_every_other_weight(bag_dir, cache_di
     assert parse_args(["--bags", "b", "--out", "o.pt", "--steps", "1", "--train-only",
                        "distance_head"]).train_config.train_only == ("distance_head",)
 
+    # Held-out measurements in between must not put the fixed modules back in training mode
+    # (dropout, batch-norm statistics): every training step sees them in eval mode.
+    modes, compute_loss = [], DifNavPolicy.compute_loss
+
+    def recording(policy, batch, generator=None):
+        if policy.training:
+            modes.append((policy.state_encoder.training, policy.distance_head.training))
+        return compute_loss(policy, batch, generator)
+
+    monkeypatch.setattr(DifNavPolicy, "compute_loss", recording)
     head = train(None, [bag_dir], tmp_path / "head.pt", init=base, steps=4, batch_size=4, lr=1e-2,
-                 cache_dir=cache_dir, progress=False, train_only=("distance_head",))
+                 cache_dir=cache_dir, progress=False, train_only=("distance_head",),
+                 val_bags=[bag_dir], val_every=1)
+    assert modes == [(False, True)] * 4
     before, after = load_checkpoint(base)[0].state_dict(), load_checkpoint(head)[0].state_dict()
     changed = sorted(k for k in before if not torch.equal(before[k], after[k]))
     assert changed and all(k.startswith("distance_head.") for k in changed), changed

@@ -427,6 +427,8 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
             entry = {"step": step, **validation.measure(policy)}
         finally:
             ema.restore(trainable)
+            for module in frozen_modules:  # measure() restores training mode on every module
+                module.eval()
         history.append(entry)
         val_seconds[0] += time.perf_counter() - began
         bar.write(f"step {step}: " + ", ".join(f"{k} {v:.4g}" for k, v in entry.items() if k != "step"))
