@@ -115,7 +115,7 @@ def test_unet_any_horizon():
 
 
 @pytest.mark.parametrize("overrides", [{}, {"action_head": "regression"}, {"history_form": "current_only"},
-                                       {"stop_mode": "weighted_classification"}])
+                                       {"stop_mode": "weighted_classification"}, {"stop_mode": "within_radius"}])
 def test_compute_loss_backward_and_training_lowers_loss(overrides):
     policy = tiny_policy(**overrides)
     batch = feature_batch()
@@ -134,6 +134,21 @@ def test_compute_loss_backward_and_training_lowers_loss(overrides):
         losses.append(float(out["loss"].detach()))
     assert policy.state_encoder.depth_cnn.net[0].weight.grad is not None
     assert losses[-1] < 0.5 * losses[0]
+
+
+def test_within_radius_stop_labels_the_goal_closer_than_the_radius():
+    policy = tiny_policy(stop_mode="within_radius", stop_radius_m=2.0)
+    head = policy.distance_head
+    distance = torch.tensor([0.5, 1.9, 2.1, 8.0])
+    confident = torch.tensor([20.0, 20.0, -20.0, -20.0])  # right about every label
+    assert float(head.loss(confident, distance, torch.zeros(4, dtype=torch.bool))) < 1e-6
+    assert float(head.loss(-confident, distance, torch.zeros(4, dtype=torch.bool))) > 10.0
+    metres, score, stop = head.decide(confident)
+    assert torch.isnan(metres).all()
+    assert stop.tolist() == [True, True, False, False]
+    for bad in (0.0, -1.0, float("inf")):
+        with pytest.raises(ValueError, match="stop_radius_m"):
+            DifNavConfig(stop_radius_m=bad)
 
 
 def test_act_shapes_determinism_and_stop_rule():

@@ -11,7 +11,7 @@ RGB_ENCODERS = ("efficientnet_lite0", "clip")
 DEPTH_ENCODERS = ("cnn", "resnet50")
 HISTORY_FORMS = ("latest", "sparse", "current_only")
 ACTION_HEADS = ("diffusion", "regression", "discrete")
-STOP_MODES = ("distance", "classification", "weighted_classification")
+STOP_MODES = ("distance", "classification", "weighted_classification", "within_radius")
 SAMPLE_SELECTIONS = ("medoid", "first", "random")
 SCHEDULERS = ("ddpm", "ddim")
 RGB_NORMALISATIONS = ("efficientnet_lite", "imagenet")
@@ -117,8 +117,11 @@ class DifNavConfig:
         stop_mode: How the distance head decides to stop: "distance" (regress the normalised
             distance to the goal, MSE; stop below stop_threshold), "classification" (BCE on the
             expert's stop label; stop when p > stop_probability) or "weighted_classification"
-            (the same with pos_weight stop_pos_weight). The discrete head stops by its own STOP
-            action; the distance head then only reports.
+            (the same with pos_weight stop_pos_weight). "within_radius" (not in the paper): BCE on
+            "the goal is closer than stop_radius_m", the event the stop decides, so the head's
+            capacity goes to the boundary instead of to far distances that never stop; stop when
+            p > stop_probability. The discrete head stops by its own STOP action; the distance head
+            then only reports.
         distance_norm_m: Distance normalisation [m]: the target is clip(geodesic distance /
             distance_norm_m, 0, 1), and predictions are reported as metres with it.
         stop_threshold: Stop when the predicted normalised distance is below it (stop_mode
@@ -128,6 +131,8 @@ class DifNavConfig:
             modes).
         stop_pos_weight: BCE weight of the rare positive (stop) label in
             "weighted_classification".
+        stop_radius_m: Label radius [m] of "within_radius": positive when the geodesic distance
+            to the goal is below it. 2.0 leaves a metre of margin inside the 3 m success radius.
         distance_mlp: Hidden widths of the distance head's ReLU MLP from S_t to one logit.
         stop_encoder: Not in the paper: the distance head reads its own state encoder (the same
             architecture as the action head's, model/state_encoder.py) instead of the action
@@ -208,6 +213,7 @@ class DifNavConfig:
     stop_threshold: float = 0.15
     stop_probability: float = 0.5
     stop_pos_weight: float = 10.0
+    stop_radius_m: float = 2.0
     distance_mlp: tuple[int, ...] = (64, 16)
     distance_loss_weight: float = 1e-4
     stop_encoder: bool = False
@@ -260,6 +266,8 @@ class DifNavConfig:
             raise ValueError(f"the discrete action head takes one action per decision; horizon must be 1, got {self.horizon}")
         if self.max_depth <= 0 or self.distance_norm_m <= 0:
             raise ValueError("max_depth and distance_norm_m must be > 0")
+        if not (self.stop_radius_m > 0 and math.isfinite(self.stop_radius_m)):
+            raise ValueError(f"stop_radius_m must be a finite number > 0, got {self.stop_radius_m}")
         if not (self.goal_auxiliary_weight >= 0 and math.isfinite(self.goal_auxiliary_weight)):
             raise ValueError(f"goal_auxiliary_weight must be a finite number >= 0, got {self.goal_auxiliary_weight}")
         if self.history_len < 0:
