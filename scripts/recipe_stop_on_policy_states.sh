@@ -6,20 +6,14 @@
 # diffusion / regression head on the fixed state encoder). About 2 hours on 2 cores; every
 # step skips what it finds done. Results: docs/experiments.md and docs/diagnosis.md, session 8.
 #   scripts/recipe_stop_on_policy_states.sh [OUT]     (default runs/s8)
-set -euo pipefail
-cd "$(dirname "$0")/.."
-. ./env.sh >/dev/null
-export OMP_NUM_THREADS=1
+. "$(dirname "$0")/recipe_lib.sh"
 out=${1:-runs/s8}
-bundle=ros2_ws/src/difnav_policy/checkpoints/difnav_default.pt
-features() { python -m difnav_policy.data.features --config ros2_ws/src/difnav_policy/config/bundled.json "$@"; }
 
 # Datasets (the default one with its 8 val routes per scene, and data/big), held-out ids
 [ -d data/default ] || ros2 run difnav_sim make_dataset --out data/default --val-episodes-per-scene 8 --no-progress
 [ -d data/big ] || ros2 run difnav_sim make_dataset --out data/big --extra-train-routes-per-scene 120 \
   --extra-train-scenes-per-category 2 --goals-per-start 3 --val-episodes-per-scene 8 --no-progress
 # Never-stop rollouts of the bundle (third instruction of 480 routes) and 240 expert demonstrations
-rollouts() { python -m difnav_policy.evaluation.in_process collect --dataset data/big --split train "$@"; }
 [ -f $out/bags/ns_a/collect_summary.json ] || rollouts --checkpoint $bundle --alpha 0 --never-stop \
   --max-steps 45 --num-samples 8 --skip 2880 --episodes 240 --seed 21 --out $out/bags/ns_a &
 [ -f $out/bags/ns_b/collect_summary.json ] || rollouts --checkpoint $bundle --alpha 0 --never-stop \
@@ -47,29 +41,9 @@ fit a1_diffusion 3000 5e-4 --train-only action_head --fresh action_head
 fit a2_regression 3000 5e-4 --train-only action_head --set action_head=regression
 
 # Never-stop traces of the held-out routes (two halves side by side), then the stop-rule replay
-trace() {
-  local ckpt=$1 dir=$2 seed=$3
-  [ -f $dir/stop_traces.json ] && return
-  mkdir -p $dir
-  local n h; n=$(wc -l < $out/holdout_ids.txt); h=$(( (n + 1) / 2 ))
-  head -n $h $out/holdout_ids.txt > $dir/ids_a.txt
-  tail -n +$((h + 1)) $out/holdout_ids.txt > $dir/ids_b.txt
-  for half in a b; do
-    python -m difnav_policy.evaluation.in_process eval --dataset data/big --split train --checkpoint $ckpt \
-      --episode-ids $dir/ids_$half.txt --never-stop --trace --seed $seed --plots 0 --out $dir/$half \
-      > $dir/$half.log 2>&1 &
-  done
-  wait
-  python - $dir <<'PY'
-import json, sys
-a, b = (json.load(open(f"{sys.argv[1]}/{half}/stop_traces.json")) for half in "ab")
-a["episodes"] += b["episodes"]
-json.dump(a, open(f"{sys.argv[1]}/stop_traces.json", "w"))
-PY
-}
 for model in bundled h1 h2 a1_diffusion a2_regression; do
   ckpt=$out/$model.pt; [ $model = bundled ] && ckpt=$bundle
-  for seed in 0 1; do trace $ckpt $out/tr_${model}_s$seed $seed; done
+  for seed in 0 1; do trace $ckpt $out/tr_${model}_s$seed $seed $out/holdout_ids.txt; done
   python -m difnav_policy.evaluation.stop_rules $out/tr_${model}_s0/stop_traces.json \
     $out/tr_${model}_s1/stop_traces.json --out $out/stop_rules_$model | tail -3
 done

@@ -1,0 +1,33 @@
+# Shared by the stop recipes (scripts/recipe_stop_*.sh); source it, don't run it.
+# Sets the environment and defines: rollouts (in-process collection on data/big train),
+# features (the feature cache of bag directories), trace (a never-stop traced evaluation of
+# held-out episodes, two halves side by side, merged into DIR/stop_traces.json).
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+. ./env.sh >/dev/null
+export OMP_NUM_THREADS=1
+bundle=ros2_ws/src/difnav_policy/checkpoints/difnav_default.pt
+rollouts() { python -m difnav_policy.evaluation.in_process collect --dataset data/big --split train "$@"; }
+features() { python -m difnav_policy.data.features --config ros2_ws/src/difnav_policy/config/bundled.json "$@"; }
+
+# trace CKPT DIR SEED IDS: skipped when DIR/stop_traces.json exists
+trace() {
+  local ckpt=$1 dir=$2 seed=$3 ids=$4
+  [ -f $dir/stop_traces.json ] && return
+  mkdir -p $dir
+  local n h; n=$(wc -l < $ids); h=$(( (n + 1) / 2 ))
+  head -n $h $ids > $dir/ids_a.txt
+  tail -n +$((h + 1)) $ids > $dir/ids_b.txt
+  for half in a b; do
+    python -m difnav_policy.evaluation.in_process eval --dataset data/big --split train --checkpoint $ckpt \
+      --episode-ids $dir/ids_$half.txt --never-stop --trace --seed $seed --plots 0 --out $dir/$half \
+      > $dir/$half.log 2>&1 &
+  done
+  wait
+  python - $dir <<'PY'
+import json, sys
+a, b = (json.load(open(f"{sys.argv[1]}/{half}/stop_traces.json")) for half in "ab")
+a["episodes"] += b["episodes"]
+json.dump(a, open(f"{sys.argv[1]}/stop_traces.json", "w"))
+PY
+}
