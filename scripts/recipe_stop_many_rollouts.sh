@@ -28,12 +28,17 @@ features $out/bags/ns_d &
 wait
 
 # The stop encoder and distance head trained, everything else fixed (H2's recipe, more data)
+# (the held-out third instructions all lie in session 8's range: ns_c and ns_d hold none)
+held_out=()
+for d in $s8/bags/ns_a_holdout $s8/bags/ns_b_holdout $out/bags/ns_c_holdout $out/bags/ns_d_holdout; do
+  [ -d $d ] && held_out+=($d)
+done
 fit() {
   local name=$1; shift
   [ -f $out/$name.log.json ] && return  # written when a training ends
   OMP_NUM_THREADS=2 ros2 run difnav_policy train \
     --bags $s8/bags/ns_a $s8/bags/ns_b $s8/bags/expert $out/bags/ns_c $out/bags/ns_d \
-    --val-bags $s8/bags/ns_a_holdout $s8/bags/ns_b_holdout $out/bags/ns_c_holdout $out/bags/ns_d_holdout \
+    --val-bags "${held_out[@]}" \
     --init $bundle --freeze-depth-cnn --steps 2000 --batch-size 64 --lr 3e-4 --num-threads 2 \
     --checkpoint-every 500 --val-every 500 --resume --out $out/$name.pt \
     --train-only stop_encoder distance_head "$@"
