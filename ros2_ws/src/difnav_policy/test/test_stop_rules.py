@@ -97,6 +97,24 @@ def test_seeds_of_the_same_episodes_are_pooled_and_other_episodes_refused(tmp_pa
         main([one, other])
 
 
+def test_the_sweep_holds_the_checkpoints_own_rule_whatever_its_mode(tmp_path):
+    """A classification-mode checkpoint stops at 1 - p < 0.5, beyond the distance grid; its own
+    decisions (policy_stop) are replayed as they are."""
+    first = [decision(6.0, 0.45), decision(2.0, 0.4)]
+    second = [decision(4.0, 0.3), decision(5.0, 0.2)]
+    for d, own in zip(first + second, (False, True, True, False)):
+        d["policy_stop"] = own
+    traces = tmp_path / "stop_traces.json"
+    traces.write_text(json.dumps({"options": {"never_stop": True}, "episodes": [
+        episode(first), episode(second, trajectory="b")]}))
+    assert main([str(traces), "--out", str(tmp_path / "out")]) == 0
+    rows = {r["rule"]: r for r in json.loads((tmp_path / "out" / "stop_rules.json").read_text())}
+    assert rows["own rule (the checkpoint's)"]["SR"] == 50.0  # stops at 2.0 m, then at 4.0 m
+    assert rows["score < 0.5"]["SR"] == 0.0  # fires at once in both
+    without = [decision(6.0, 0.45)]
+    assert first_stop(without, StopRule("own", 0.5)) is None
+
+
 def test_calibration_tells_a_head_that_tracks_the_goal_from_one_that_does_not():
     episodes = [episode([decision(8.0, 0.8, 0.5), decision(5.0, 0.5, 0.4), decision(1.0, 0.1, 0.5)]),
                 episode([decision(9.0, 0.9, 0.6), decision(2.0, 0.2, 0.3)], trajectory="b")]

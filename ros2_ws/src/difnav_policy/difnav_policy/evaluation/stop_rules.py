@@ -8,9 +8,10 @@ fires ends where the run ended (75 decisions). Replaying the checkpoint's own ru
 episodes as a normal evaluation, decision for decision.
 
 Signals of a decision (the trace's keys): the distance head's stop score (normalised distance, or
-1 - p(stop)), its metres, and the auxiliary goal head's distance. Rules (StopRule) compare one
-signal, or the mean of both heads' metres, with a threshold, optionally for `consecutive`
-decisions in a row. Choose a rule on a held-out part of train, never on val_seen.
+1 - p for the classification stop modes), its metres, the auxiliary goal head's distance, and
+"own": the checkpoint's own stop decision (0 where it fired), whatever its mode and threshold.
+Rules (StopRule) compare one signal, or the mean of both heads' metres, with a threshold,
+optionally for `consecutive` decisions in a row; the sweep always holds the own rule. Choose a rule on a held-out part of train, never on val_seen.
 
 `python -m difnav_policy.evaluation.stop_rules TRACES.json [MORE.json ...] [--out DIR]` prints the
 sweep (SR with its 95 % Wilson interval and routes per rule; several files: sampler seeds of the
@@ -31,7 +32,7 @@ import numpy as np
 
 from .report import wilson_interval
 
-SIGNALS = ("score", "distance_head_m", "goal_head_m", "mean_m")
+SIGNALS = ("score", "distance_head_m", "goal_head_m", "mean_m", "own")
 
 
 @dataclass(frozen=True)
@@ -50,6 +51,8 @@ class StopRule:
 
     @property
     def name(self) -> str:
+        if self.signal == "own":
+            return "own rule (the checkpoint's)" + (f" x{self.consecutive}" if self.consecutive > 1 else "")
         unit = "" if self.signal == "score" else " m"
         run = f" x{self.consecutive}" if self.consecutive > 1 else ""
         return f"{self.signal} < {self.threshold:g}{unit}{run}"
@@ -64,6 +67,8 @@ def signal_values(decisions: list[dict], signal: str) -> np.ndarray:
             return float(d["predicted_distance_m"])
         if signal == "goal_head_m":
             return float(d["goal_distance_m"])
+        if signal == "own":
+            return math.nan if "policy_stop" not in d else 0.0 if d["policy_stop"] else 1.0
         return 0.5 * (float(d["predicted_distance_m"]) + float(d["goal_distance_m"]))
     return np.array([value(d) for d in decisions], dtype=np.float64)
 
@@ -140,11 +145,14 @@ def calibration(episodes: list[dict]) -> dict[str, dict]:
 def default_rules(episodes: list[dict]) -> list[StopRule]:
     """The sweep: each available signal over a threshold grid, once and twice in a row."""
     have = {s for s in SIGNALS if any(np.isfinite(signal_values(e["decisions"], s)).any() for e in episodes)}
-    grids = {"score": [0.05, 0.075, 0.1, 0.125, 0.15, 0.175, 0.2, 0.25, 0.3],
+    # score: normalised distance (stop_threshold 0.15) up to 0.3; 1 - p of the classification
+    # modes (1 - stop_probability, 0.5 by default) up to 0.7
+    grids = {"score": [0.05, 0.075, 0.1, 0.125, 0.15, 0.175, 0.2, 0.25, 0.3, 0.4, 0.5, 0.6, 0.7],
              "distance_head_m": [], "goal_head_m": [0.5, 1.0, 1.5, 2.0, 2.5, 3.0],
              "mean_m": [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]}
-    return [StopRule(signal, t, k) for signal in SIGNALS if signal in have
-            for k in (1, 2) for t in grids[signal]]
+    rules = [StopRule(signal, t, k) for signal in SIGNALS if signal in have and signal != "own"
+             for k in (1, 2) for t in grids[signal]]
+    return rules + ([StopRule("own", 0.5)] if "own" in have else [])
 
 
 def load_traces(path: Path) -> list[dict]:
