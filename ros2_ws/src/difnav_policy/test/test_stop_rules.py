@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from difnav_policy.evaluation.stop_rules import (StopRule, calibration, evaluate_rule, first_stop,
-                                                  load_traces, main, oracle_rate, replay)
+from difnav_policy.evaluation.stop_rules import (StopRule, calibration, evaluate_rule, first_firing, first_stop,
+                                                  load_traces, main, oracle_rate, replay, separation)
 
 
 def decision(true_m, score, goal_m=math.nan):
@@ -113,6 +113,32 @@ def test_the_sweep_holds_the_checkpoints_own_rule_whatever_its_mode(tmp_path):
     assert rows["score < 0.5"]["SR"] == 0.0  # fires at once in both
     without = [decision(6.0, 0.45)]
     assert first_stop(without, StopRule("own", 0.5)) is None
+    assert "inside 1, before reaching 0, after leaving 0, motion never reached 1" in (
+        tmp_path / "out" / "stop_rules.md").read_text()
+
+
+def test_first_firing_places_each_episode_relative_to_the_circle():
+    rule = StopRule("score", 0.15)
+    episodes = [episode([decision(2.0, 0.1)]),                                          # inside
+                episode([decision(5.0, 0.1), decision(2.0, 0.5)], trajectory="b"),      # before reaching
+                episode([decision(2.0, 0.5), decision(5.0, 0.1)], trajectory="c"),      # after leaving
+                episode([decision(5.0, 0.1), decision(6.0, 0.5)], trajectory="d"),      # never reached
+                episode([decision(5.0, 0.5), decision(2.0, 0.5)], final=2.5, trajectory="g"),  # ended inside
+                episode([decision(2.0, 0.5), decision(5.0, 0.5)], trajectory="e"),      # missed
+                episode([decision(5.0, 0.5)], trajectory="f")]                          # never, never
+    assert first_firing(episodes, rule) == {
+        "inside": 1, "before_reaching": 1, "after_leaving": 1, "motion_never_reached": 1,
+        "never_fired_ended_inside": 1, "missed_the_circle": 1, "never_fired_never_reached": 1}
+
+
+def test_separation_is_the_auroc_of_the_stop_score():
+    ordered = [episode([decision(8.0, 0.9), decision(5.0, 0.5), decision(1.0, 0.1)])]
+    assert separation(ordered) == pytest.approx(1.0)
+    inverted = [episode([decision(8.0, 0.1), decision(1.0, 0.9)])]
+    assert separation(inverted) == pytest.approx(0.0)
+    tied = [episode([decision(8.0, 0.5), decision(1.0, 0.5)])]
+    assert separation(tied) == pytest.approx(0.5)
+    assert math.isnan(separation([episode([decision(8.0, 0.5)])]))
 
 
 def test_calibration_tells_a_head_that_tracks_the_goal_from_one_that_does_not():

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.stats import rankdata
 
 from .report import wilson_interval
 
@@ -119,6 +120,47 @@ def oracle_rate(episodes: list[dict]) -> float:
         distances = [float(d["distance_to_goal_m"]) for d in e["decisions"]] + [float(e["final_distance_m"])]
         hits += min(distances) <= float(e["success_radius_m"])
     return 100.0 * hits / max(len(episodes), 1)
+
+
+FIRINGS = ("inside", "before_reaching", "after_leaving", "motion_never_reached",
+           "never_fired_ended_inside", "missed_the_circle", "never_fired_never_reached")
+
+
+def first_firing(episodes: list[dict], rule: StopRule) -> dict[str, int]:
+    """Where a rule's first firing falls relative to the success circle, per episode: inside it;
+    before the motion first reached it or after it left it; in an episode whose motion never
+    reaches it; or never (the run ending inside the circle, which counts as a success; through a
+    circle the motion did reach; or never near it). A per-decision
+    separation of near from far says little about SR without this (session 9)."""
+    counts = dict.fromkeys(FIRINGS, 0)
+    for e in episodes:
+        decisions = e["decisions"]
+        inside = [float(d["distance_to_goal_m"]) <= float(e["success_radius_m"]) for d in decisions]
+        i = first_stop(decisions, rule)
+        if i is None:
+            ended_inside = float(e["final_distance_m"]) <= float(e["success_radius_m"])  # as replay
+            counts["never_fired_ended_inside" if ended_inside else
+                   "missed_the_circle" if any(inside) else "never_fired_never_reached"] += 1
+        elif inside[i]:
+            counts["inside"] += 1
+        elif not any(inside):
+            counts["motion_never_reached"] += 1
+        else:
+            counts["before_reaching" if i < inside.index(True) else "after_leaving"] += 1
+    return counts
+
+
+def separation(episodes: list[dict]) -> float:
+    """Area under the ROC curve of the stop score for "this decision stands within the success
+    radius", over every traced decision (0.5: no better than chance; NaN with one class)."""
+    decisions = [(float(d["stop_score"]), float(d["distance_to_goal_m"]) <= float(e["success_radius_m"]))
+                 for e in episodes for d in e["decisions"]]
+    positive = np.array([p for _, p in decisions], dtype=bool)
+    n_pos, n_neg = int(positive.sum()), int((~positive).sum())
+    if not n_pos or not n_neg:
+        return math.nan
+    ranks = rankdata([-score for score, _ in decisions])  # a low score means near
+    return float((ranks[positive].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
 
 
 def calibration(episodes: list[dict]) -> dict[str, dict]:
@@ -240,6 +282,11 @@ def main(argv=None) -> int:
         table += (f"\n{signal}: r {c['r']:.2f} with the true distance; median prediction "
                   f"{c['median_near_m']:.2f} m within the success radius, {c['median_far_m']:.2f} m "
                   f"beyond twice it ({c['decisions']} decisions).")
+    table += f"\nStop score: AUROC {separation(episodes):.2f} for a decision within the success radius."
+    own = StopRule("own", 0.5)
+    if all(np.isfinite(signal_values(e["decisions"], "own")).all() for e in episodes):
+        table += "\nOwn rule's first firing, episodes: " + ", ".join(
+            f"{k.replace('_', ' ')} {v}" for k, v in first_firing(episodes, own).items()) + "."
     if len(runs) > 1:
         table += f"\n{len(runs)} runs pooled; per run, the best rule: " + ", ".join(
             f"{v:.1f}" for v in results[0]["SR_runs"])
