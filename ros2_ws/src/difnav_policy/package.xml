@@ -25,6 +25,7 @@
        open_clip only for rgb_encoder "clip". transformers' key is a pip key: requirements.txt
        pins the version that matters. -->
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-transformers-pip</exec_depend>
