@@ -11,7 +11,8 @@ Signals of a decision (the trace's keys): the distance head's stop score (normal
 1 - p for the classification stop modes), its metres, the auxiliary goal head's distance, and
 "own": the checkpoint's own stop decision (0 where it fired), whatever its mode and threshold.
 Rules (StopRule) compare one signal, or the mean of both heads' metres, with a threshold,
-optionally for `consecutive` decisions in a row; the sweep always holds the own rule. Choose a rule on a held-out part of train, never on val_seen.
+optionally for `consecutive` decisions in a row; the sweep always holds the own rule. Choose a
+rule on a held-out part of train, never on val_seen.
 
 `python -m difnav_policy.evaluation.stop_rules TRACES.json [MORE.json ...] [--out DIR]` prints the
 sweep (SR with its 95 % Wilson interval and routes per rule; several files: sampler seeds of the
@@ -52,10 +53,10 @@ class StopRule:
 
     @property
     def name(self) -> str:
-        if self.signal == "own":
-            return "own rule (the checkpoint's)" + (f" x{self.consecutive}" if self.consecutive > 1 else "")
-        unit = "" if self.signal == "score" else " m"
         run = f" x{self.consecutive}" if self.consecutive > 1 else ""
+        if self.signal == "own":
+            return f"own rule (the checkpoint's){run}"
+        unit = "" if self.signal == "score" else " m"
         return f"{self.signal} < {self.threshold:g}{unit}{run}"
 
 
@@ -130,8 +131,8 @@ def first_firing(episodes: list[dict], rule: StopRule) -> dict[str, int]:
     """Where a rule's first firing falls relative to the success circle, per episode: inside it;
     before the motion first reached it or after it left it; in an episode whose motion never
     reaches it; or never (the run ending inside the circle, which counts as a success; through a
-    circle the motion did reach; or never near it). A per-decision
-    separation of near from far says little about SR without this (session 9)."""
+    circle the motion did reach; or never near it). A per-decision separation of near from far
+    says little about SR without this (session 9)."""
     counts = dict.fromkeys(FIRINGS, 0)
     for e in episodes:
         decisions = e["decisions"]
@@ -283,10 +284,9 @@ def main(argv=None) -> int:
                   f"{c['median_near_m']:.2f} m within the success radius, {c['median_far_m']:.2f} m "
                   f"beyond twice it ({c['decisions']} decisions).")
     table += f"\nStop score: AUROC {separation(episodes):.2f} for a decision within the success radius."
-    own = StopRule("own", 0.5)
     if all(np.isfinite(signal_values(e["decisions"], "own")).all() for e in episodes):
         table += "\nOwn rule's first firing, episodes: " + ", ".join(
-            f"{k.replace('_', ' ')} {v}" for k, v in first_firing(episodes, own).items()) + "."
+            f"{k.replace('_', ' ')} {v}" for k, v in first_firing(episodes, StopRule("own", 0.5)).items()) + "."
     if len(runs) > 1:
         table += f"\n{len(runs)} runs pooled; per run, the best rule: " + ", ".join(
             f"{v:.1f}" for v in results[0]["SR_runs"])
