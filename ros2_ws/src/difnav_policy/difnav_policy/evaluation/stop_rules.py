@@ -2,10 +2,11 @@
 
 A stop ends the episode and nothing else: the motion up to a decision does not depend on the
 stop rule. So one in-process run with stopping disabled and every decision traced
-(`in_process eval --never-stop --trace`) holds every rule's episode: a rule stops at the first
-decision where it fires, and the episode ends where the agent stood then. A rule that never
-fires ends where the run ended (75 decisions). Replaying the checkpoint's own rule gives the same
-episodes as a normal evaluation, decision for decision.
+(`in_process eval --never-stop --trace`, or stop_signals on never-stop rollout bags) holds every
+rule's episode: a rule stops at the first decision where it fires, and the episode ends where
+the agent stood then. A rule that never fires ends where the run ended (75 decisions).
+Replaying the checkpoint's own rule gives the same episodes as a normal evaluation, decision for
+decision.
 
 Signals of a decision (the trace's keys): the distance head's stop score (normalised distance, or
 1 - p for the classification stop modes), its metres, the auxiliary goal head's distance, and
@@ -206,9 +207,10 @@ def load_traces(path: Path) -> list[dict]:
     episodes = data.get("episodes") if isinstance(data, dict) else None
     if not episodes:
         raise ValueError(f"{path}: no traced episodes (write them with in_process eval --never-stop --trace)")
-    if not data.get("options", {}).get("never_stop", False):
-        raise ValueError(f"{path}: traced with stopping enabled; only a --never-stop run holds every "
-                         "rule's episode")
+    options = data.get("options", {})
+    if not (options.get("never_stop", False) or options.get("teacher_forced", False)):
+        raise ValueError(f"{path}: traced with stopping enabled; only a --never-stop run (or "
+                         "stop_signals on never-stop rollout bags) holds every rule's episode")
     return episodes
 
 
