@@ -10,9 +10,10 @@ bundle=ros2_ws/src/difnav_policy/checkpoints/difnav_default.pt
 rollouts() { python -m difnav_policy.evaluation.in_process collect --dataset data/big --split train "$@"; }
 features() { python -m difnav_policy.data.features --config ros2_ws/src/difnav_policy/config/bundled.json "$@"; }
 
-# trace CKPT DIR SEED IDS: skipped when DIR/stop_traces.json exists
+# trace CKPT DIR SEED IDS [EVAL ARGS...]: skipped when DIR/stop_traces.json exists
 trace() {
   local ckpt=$1 dir=$2 seed=$3 ids=$4
+  shift 4
   [ -f $dir/stop_traces.json ] && return
   mkdir -p $dir
   local n h; n=$(wc -l < $ids); h=$(( (n + 1) / 2 ))
@@ -20,7 +21,7 @@ trace() {
   tail -n +$((h + 1)) $ids > $dir/ids_b.txt
   for half in a b; do
     python -m difnav_policy.evaluation.in_process eval --dataset data/big --split train --checkpoint $ckpt \
-      --episode-ids $dir/ids_$half.txt --never-stop --trace --seed $seed --plots 0 --out $dir/$half \
+      --episode-ids $dir/ids_$half.txt --never-stop --trace --seed $seed --plots 0 --out $dir/$half "$@" \
       > $dir/$half.log 2>&1 &
   done
   wait
