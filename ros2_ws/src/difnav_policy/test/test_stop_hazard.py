@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 import torch
 
-from difnav_policy.evaluation.stop_hazard import (HazardConfig, aligned, episode_features, expected_success,
-                                                  fit, hazards, main, own_rule, padded, replay)
+from difnav_policy.evaluation.stop_hazard import (HazardConfig, aligned, cross_fitted, episode_features,
+                                                  expected_success, fit, hazards, main, own_rule, padded,
+                                                  replay)
 
 
 def rollout(true_m, score, trajectory="r0", final=None, goal_m=None):
@@ -61,6 +62,9 @@ def test_the_fit_learns_a_dip_that_no_threshold_on_the_score_can_use():
     wins = replay(episodes, hazards(model, episodes), 0.5)
     assert np.mean(wins) > 0.9
     assert np.mean(own_rule(episodes, 0)) < 0.5
+    # and it holds on routes it was not fitted on
+    held_out, own = cross_fitted([episodes], 4, HazardConfig(hidden=16, steps=400), 0.5)
+    assert len(held_out) == len(episodes) and np.mean(held_out) > 0.8
 
 
 def test_sources_must_share_the_motion():
@@ -80,10 +84,11 @@ def test_command_line(tmp_path, capsys):
     train.write_text(json.dumps({"options": {"teacher_forced": True}, "episodes": episodes}))
     held = tmp_path / "held.json"
     held.write_text(json.dumps({"options": {"never_stop": True}, "episodes": episodes}))
-    assert main(["--train", str(train), "--eval", str(held), str(held), "--steps", "5",
+    assert main(["--train", str(train), "--eval", str(held), str(held), "--steps", "5", "--cross-fit", "3",
                  "--out", str(tmp_path / "out")]) == 0
     text = capsys.readouterr().out
     assert "pooled over the eval runs" in text and "source 0's own rule" in text
+    assert "cross-fitted on the eval runs (3 route folds)" in text
     assert (tmp_path / "out" / "hazard.pt").exists()
     stopped = tmp_path / "stopped.json"
     stopped.write_text(json.dumps({"options": {"never_stop": False}, "episodes": episodes}))
@@ -91,3 +96,5 @@ def test_command_line(tmp_path, capsys):
         main(["--train", str(stopped)])
     with pytest.raises(SystemExit):
         main(["--train", str(train), "--hidden", "-1"])
+    with pytest.raises(SystemExit):  # more folds than routes
+        main(["--train", str(train), "--eval", str(held), "--steps", "2", "--cross-fit", "7"])

@@ -37,22 +37,20 @@ import torch
 import torch.nn as nn
 from tqdm import tqdm
 
+from ..history import GOAL_SCALE_M, episode_progress
 from .report import wilson_interval
 from .stop_rules import load_traces
 
-STEP_SCALE = 75.0  # the episode-progress input's scales (decisions, metres)
-PATH_SCALE_M = 30.0
-GOAL_SCALE_M = 10.0
-LAGS = (0, 1, 2)
+LAGS = (0, 1, 2)  # a signal now and this many decisions before
 
 
 @dataclass
 class HazardConfig:
     hidden: int = 32  # width of the one hidden layer (0: logistic regression on the inputs)
-    steps: int = 1500  # full-batch Adam steps
-    lr: float = 3e-3
-    weight_decay: float = 1e-4
-    seed: int = 0
+    steps: int = 1500  # full-batch Adam steps over every rollout
+    lr: float = 3e-3  # Adam's learning rate
+    weight_decay: float = 1e-4  # Adam's L2 penalty
+    seed: int = 0  # initial weights, and the route folds of cross_fitted
 
 
 def source_features(decisions: list[dict]) -> np.ndarray:
@@ -78,8 +76,7 @@ def episode_features(sources: Sequence[dict]) -> np.ndarray:
                 for a, b in zip(decisions, other["decisions"])):
             raise ValueError(f"episode {sources[0]['episode_id']}: the sources' decisions differ (not "
                              "the same motion); hazard inputs need signals on the same states")
-    progress = np.stack([[float(d["step"]) / STEP_SCALE for d in decisions],
-                         [float(d["path_distance_m"]) / PATH_SCALE_M for d in decisions]], axis=1)
+    progress = np.array([episode_progress(int(d["step"]), float(d["path_distance_m"])) for d in decisions])
     return np.concatenate([*(source_features(s["decisions"]) for s in sources), progress], axis=1)
 
 
@@ -135,8 +132,9 @@ def expected_success(logits: torch.Tensor, mask: torch.Tensor, inside: torch.Ten
     return (stop_at * inside).sum(dim=1) + never * ended
 
 
-def fit(episodes: Sequence[Sequence[dict]], config: HazardConfig = HazardConfig(),
+def fit(episodes: Sequence[Sequence[dict]], config: HazardConfig | None = None,
         progress: bool = True) -> HazardStop:
+    config = config or HazardConfig()
     x, mask, inside, ended = padded(episodes)
     torch.manual_seed(config.seed)
     model = HazardStop(x.shape[-1], config)
@@ -187,6 +185,28 @@ def choose_threshold(episodes, h) -> tuple[float, dict[float, float]]:
     return max(srs, key=lambda t: (srs[t], -abs(t - 0.5))), srs
 
 
+def cross_fitted(runs: Sequence[list[list[dict]]], folds: int, config: HazardConfig,
+                 threshold: float) -> tuple[list[bool], list[bool]]:
+    """Route-grouped K-fold on the eval runs themselves: every route's episodes (all runs, i.e.
+    all sampler seeds) are judged by a hazard fitted on the other folds' routes, so the signals
+    it learns from are as out-of-sample as the ones it is judged on. (hazard wins, source 0's
+    own-rule wins) over every episode of every run."""
+    episodes = [e for run in runs for e in run]
+    routes = sorted({e[0]["trajectory_id"] for e in episodes})
+    if folds < 2 or folds > len(routes):
+        raise ValueError(f"cross-fitting needs 2 <= folds <= routes ({len(routes)}), got {folds}")
+    order = np.random.default_rng(config.seed).permutation(len(routes))
+    fold_of = {routes[j]: k % folds for k, j in enumerate(order)}
+    wins, own = [], []
+    for k in range(folds):
+        train = [e for e in episodes if fold_of[e[0]["trajectory_id"]] != k]
+        test = [e for e in episodes if fold_of[e[0]["trajectory_id"]] == k]
+        model = fit(train, config, progress=False)
+        wins += replay(test, hazards(model, test), threshold)
+        own += own_rule(test, 0)
+    return wins, own
+
+
 def _group(spec: str) -> list[list[dict]]:
     return aligned([load_traces(Path(p)) for p in spec.split(",")])
 
@@ -201,6 +221,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m difnav_policy.evaluation.stop_hazard",
                                      description=__doc__.split("\n\n")[0])
     parser.add_argument("--train", required=True, help="comma-separated traces, one per source")
+    parser.add_argument("--cross-fit", type=int, default=0, metavar="K",
+                        help="also fit and judge on the eval runs by route-grouped K-fold")
     parser.add_argument("--eval", nargs="*", default=[], help="groups like --train, one per run")
     parser.add_argument("--hidden", type=int, default=HazardConfig.hidden)
     parser.add_argument("--steps", type=int, default=HazardConfig.steps)
@@ -235,6 +257,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if len(evals) > 1:
         lines.append("\npooled over the eval runs:")
         lines.extend("  " + summary(name, wins) for name, wins in pooled.items())
+    if args.cross_fit and evals:
+        try:
+            for t in (0.3, 0.5, 0.7):
+                wins, own = cross_fitted(evals, args.cross_fit, config, t)
+                lines.append(f"\ncross-fitted on the eval runs ({args.cross_fit} route folds), hazard > {t:g}:")
+                lines.extend(["  " + summary("hazard", wins), "  " + summary("source 0's own rule", own)])
+        except ValueError as error:
+            parser.error(str(error))
     text = "\n".join(lines)
     print(text)
     if args.out is not None:
