@@ -225,7 +225,7 @@ def test_compression_level_and_options(tmp_path):
 def test_16uc1_depth_is_opt_in_within_half_a_millimetre(tmp_path):
     record = make_smooth_record()
     for d in record.decisions:
-        d.depth = np.nan_to_num(d.depth, nan=10.0, posinf=10.0, neginf=0.0)
+        d.depth = np.nan_to_num(d.depth, nan=10.0, posinf=10.0, neginf=0.001)
     bag = write_episode_record(tmp_path / "mm", record, depth_encoding="16UC1")
     back = read_episode_bag(bag)
     for a, b in zip(back.decisions, record.decisions):
@@ -247,9 +247,14 @@ def test_16uc1_depth_is_opt_in_within_half_a_millimetre(tmp_path):
         d.depth = np.full_like(d.depth, 70.0)
     with pytest.raises(ValueError, match="65.535"):
         write_episode_record(tmp_path / "far", far, depth_encoding="16UC1")
+    near = make_smooth_record()  # 0 mm would read back as "no return"
+    for d in near.decisions:
+        d.depth = np.zeros_like(d.depth)
+    with pytest.raises(ValueError, match="no return"):
+        write_episode_record(tmp_path / "near", near, depth_encoding="16UC1")
     with pytest.raises(ValueError, match="depth_encoding"):
         write_episode_record(tmp_path / "f16", record, depth_encoding="32FC2")
-    assert not any(p.name.startswith(("bad", "far", "f16")) for p in tmp_path.iterdir())
+    assert not any(p.name.startswith(("bad", "far", "near", "f16")) for p in tmp_path.iterdir())
 
 
 def test_decision_pairs_with_latest_panorama_before_it(tmp_path):

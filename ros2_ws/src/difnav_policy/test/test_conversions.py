@@ -42,6 +42,12 @@ def test_bgr8_is_converted_and_16uc1_millimetres_become_metres():
     out_rgb, out_depth, _, _ = panorama_to_arrays(msg)
     np.testing.assert_array_equal(out_rgb, rgb)
     np.testing.assert_allclose(out_depth, 1.5)
+    # 0 mm is a depth camera's "no return": NaN, which the depth encoders read as max_depth,
+    # not an obstacle at the lens
+    millimetres[2, 3] = 0
+    msg.depth = [image(millimetres, "16UC1") for _ in range(4)]
+    _, out_depth, _, _ = panorama_to_arrays(msg)
+    assert np.isnan(out_depth[:, 2, 3]).all() and np.isfinite(np.delete(out_depth.reshape(4, -1), 2 * 8 + 3, 1)).all()
 
 
 @pytest.mark.parametrize("mutate, message", [

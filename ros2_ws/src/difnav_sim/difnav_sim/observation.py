@@ -16,7 +16,7 @@ rosbags so that the simulator node, the policy nodes, the bag writer and the bag
 
 Accepted image encodings (decoding), the union of what the nodes and the bag reader took before:
 colour rgb8 or bgr8 (returned as RGB); depth 32FC1 (metres) or 16UC1 / mono16 (millimetres,
-returned as metres). Rows may be padded (step >= the bytes of a row); big-endian data is
+returned as metres; 0 mm, "no return", as NaN). Rows may be padded (step >= the bytes of a row); big-endian data is
 converted. The simulator publishes rgb8 and little-endian 32FC1 with unpadded rows.
 """
 
@@ -239,7 +239,9 @@ def decode_image(image: Any, kind: str, index: int = 0,
     if encoding == "bgr8":
         array = array[..., ::-1]
     if encoding in MILLIMETRE_ENCODINGS:
-        array = array.astype(np.float32) / 1000.0
+        # 0 mm is "no return" in millimetre depth (REP 118), not an obstacle at the lens: NaN,
+        # as a 32FC1 camera says it, which the depth encoders read as max_depth.
+        array = np.where(array == 0, np.float32(np.nan), array.astype(np.float32) / np.float32(1000.0))
     return array
 
 

@@ -153,12 +153,15 @@ def test_bgr8_is_converted_and_millimetres_become_metres():
         for bigendian in (False, True):
             out = decode_image(raw_image(millimetres, encoding, bigendian), "depth")
             assert out.dtype == np.float32
-            np.testing.assert_allclose(out, [[0.0, 1.5, 65.535]], rtol=1e-6)
+            np.testing.assert_allclose(out, [[np.nan, 1.5, 65.535]], rtol=1e-6)  # 0 mm: no return
     metres = np.array([[0.25, 7.5]], dtype=np.float32)
     np.testing.assert_array_equal(decode_image(raw_image(metres, "32FC1", True), "depth"), metres)
     # encoding millimetres: rounded, non-finite -> 0, clipped to the uint16 range
     image = encode_image(np.array([[1.2344, np.nan, 70.0, -1.0]]), "16UC1", None, make)
     np.testing.assert_array_equal(np.frombuffer(bytes(image.data), "<u2"), [1234, 0, 65535, 0])
+    # so a non-finite depth survives the round trip as NaN
+    back = decode_image(image, "depth")
+    assert np.isnan(back[0, 1]) and back[0, 0] == pytest.approx(1.234)
 
 
 def test_padded_rows_are_decoded():

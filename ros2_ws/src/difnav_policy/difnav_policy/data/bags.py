@@ -38,9 +38,10 @@ difnav_policy.bench_bags`): 1.38 MB per decision uncompressed at 128 px -> 0.074
 level 9 (19x; 14x at level 3), 0.35 -> 0.028 MB at 64 px (13x; 11x at level 3), for about
 9 ms (128 px; 3 ms at 64 px) more per decision to write and under 1 ms more to read. 16UC1
 millimetre depth would take another 15-18% off, but it quantises depth and loses NaN/inf (the
-codec writes them as 0 mm, which training would read as 0 m instead of max_depth), and the ROS
+codec writes them as 0 mm, "no return", which reads back as NaN), and the ROS
 recorder stores the simulator's 32FC1 bytes as they are. So bags stay 32FC1, bit-exact; write_episode_record has 16UC1 as an opt-in
-(depth_encoding="16UC1": within 0.5 mm, refusing depth that is not finite or beyond 65.535 m).
+(depth_encoding="16UC1": within 0.5 mm, refusing depth that is not finite, below 0.5 mm or beyond
+65.535 m).
 Bags written before (uncompressed mcap or sqlite3) read as they did.
 """
 
@@ -111,7 +112,7 @@ DEFAULT_ZSTD_LEVEL = 9
 ZSTD_LEVELS = range(1, 23)
 COMPRESSION_KEY = "difnav_compression"  # custom_data of metadata.yaml: what the writer used
 # Depth encodings write_episode_record writes: 32FC1 metres (exact, the default, what the
-# simulator publishes) or 16UC1 millimetres (rounded; finite depth up to 65.535 m only).
+# simulator publishes) or 16UC1 millimetres (rounded; finite depth of 0.5 mm to 65.535 m only).
 WRITTEN_DEPTH_ENCODINGS = ("32FC1", "16UC1")
 
 RESULT_FIELDS = (
@@ -258,9 +259,9 @@ def _check_written_depth(depth: np.ndarray, depth_encoding: str) -> None:
         if not np.all(np.isfinite(values)):
             raise ValueError("16UC1 depth cannot hold NaN or inf (the codec would write 0 mm); "
                              "write such depth as 32FC1")
-        if values.size and (float(values.min()) < 0.0 or float(values.max()) > 65.535):
-            raise ValueError(f"16UC1 depth holds 0-65.535 m, got {float(values.min()):g}-"
-                             f"{float(values.max()):g} m; write it as 32FC1")
+        if values.size and (float(values.min()) < 0.0005 or float(values.max()) > 65.535):
+            raise ValueError(f"16UC1 depth holds 0.0005-65.535 m (0 mm means no return), got "
+                             f"{float(values.min()):g}-{float(values.max()):g} m; write it as 32FC1")
 
 
 def numpy_to_panorama(rgb: np.ndarray, depth: np.ndarray, headings: np.ndarray, hfov: float,
