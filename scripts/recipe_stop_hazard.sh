@@ -5,9 +5,10 @@
 # - the first-passage hazard stop fitted on the training rollouts and replayed on the
 #   held-out traces (evaluation.stop_hazard), cross-fitted too;
 # - the bundle's motion with 64 waypoint samples per decision;
-# - H5: H4's recipe with dropout 0.3 in the stop encoder.
+# - H5: H4's recipe with dropout 0.3 in the stop encoder;
+# - the hazard chosen on the held-out routes, measured once on val_seen.
 # Needs sessions 8 and 9's bags, checkpoints and traces (scripts/recipe_stop_on_policy_states.sh,
-# then scripts/recipe_stop_many_rollouts.sh). About an hour on 2 cores; every step skips what
+# then scripts/recipe_stop_many_rollouts.sh). About 1.5 hours on 2 cores; every step skips what
 # it finds done. Results: docs/experiments.md and docs/diagnosis.md, session 10.
 #   scripts/recipe_stop_hazard.sh [OUT] [S8] [S9]     (defaults runs/s10, runs/s8, runs/s9)
 . "$(dirname "$0")/recipe_lib.sh"
@@ -77,3 +78,21 @@ python -m difnav_policy.evaluation.stop_rules $out/tr_bundled64_s0/stop_traces.j
 for seed in 0 1; do trace $out/h5.pt $out/tr_h5_s$seed $seed $s8/holdout_ids.txt; done
 python -m difnav_policy.evaluation.stop_rules $out/tr_h5_s0/stop_traces.json $out/tr_h5_s1/stop_traces.json \
   --out $out/stop_rules_h5 | tail -4
+
+# S7: the hazard chosen on the held-out routes (bundle + H4, hidden 32) measured once on val_seen
+python - $out/val_seen_ids.txt <<'PY'
+import gzip, json, sys
+episodes = json.load(gzip.open("data/big/episodes/val_seen/val_seen.json.gz"))["episodes"]
+open(sys.argv[1], "w").write("".join(f"{e['episode_id']}\n" for e in episodes))
+PY
+for seed in 0 1; do
+  trace $bundle $out/val_bundled_s$seed $seed $out/val_seen_ids.txt --split val_seen
+  trace $s9/h4.pt $out/val_h4_s$seed $seed $out/val_seen_ids.txt --split val_seen
+done
+python -m difnav_policy.evaluation.stop_rules $out/val_bundled_s0/stop_traces.json \
+  $out/val_bundled_s1/stop_traces.json --out $out/stop_rules_val_bundled | tail -4
+[ -f $out/hz_bundle_h4_h32_val_seen/hazard.md ] || python -m difnav_policy.evaluation.stop_hazard \
+  --train "$(train_of h4)" --eval $out/val_bundled_s0/stop_traces.json,$out/val_h4_s0/stop_traces.json \
+  $out/val_bundled_s1/stop_traces.json,$out/val_h4_s1/stop_traces.json --out $out/hz_bundle_h4_h32_val_seen \
+  > /dev/null 2>&1
+sed -n '/pooled/,$p' $out/hz_bundle_h4_h32_val_seen/hazard.md | grep -v swept
