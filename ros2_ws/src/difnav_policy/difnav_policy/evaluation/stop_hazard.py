@@ -39,9 +39,11 @@ from tqdm import tqdm
 
 from ..history import GOAL_SCALE_M, episode_progress
 from .report import wilson_interval
-from .stop_rules import load_traces
+from .stop_rules import StopRule, ending, load_traces
+from .stop_rules import replay as replay_rule
 
 LAGS = (0, 1, 2)  # a signal now and this many decisions before
+OWN_RULE = StopRule("own", 0.5)  # the checkpoint's own stop decision
 
 
 @dataclass
@@ -159,22 +161,15 @@ def replay(episodes: Sequence[Sequence[dict]], h: Sequence[np.ndarray], threshol
     """Success of each episode when it stops at the first decision with hazard > threshold."""
     out = []
     for sources, hazard in zip(episodes, h):
-        e = sources[0]
-        radius = float(e["success_radius_m"])
         fired = np.flatnonzero(hazard > threshold)
-        final = float(e["decisions"][fired[0]]["distance_to_goal_m"]) if len(fired) else float(e["final_distance_m"])
-        out.append(final <= radius)
+        final, _ = ending(sources[0], int(fired[0]) if len(fired) else None)
+        out.append(final <= float(sources[0]["success_radius_m"]))
     return out
 
 
 def own_rule(episodes: Sequence[Sequence[dict]], source: int) -> list[bool]:
-    out = []
-    for sources in episodes:
-        e = sources[source]
-        fired = [i for i, d in enumerate(e["decisions"]) if d.get("policy_stop")]
-        final = float(e["decisions"][fired[0]]["distance_to_goal_m"]) if fired else float(e["final_distance_m"])
-        out.append(final <= float(e["success_radius_m"]))
-    return out
+    """Success of each episode under source `source`'s own stop decisions."""
+    return [replay_rule(sources[source], OWN_RULE)["success"] for sources in episodes]
 
 
 THRESHOLDS = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8)

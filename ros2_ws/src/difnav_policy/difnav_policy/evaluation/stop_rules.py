@@ -87,14 +87,18 @@ def first_stop(decisions: list[dict], rule: StopRule) -> int | None:
     return None
 
 
+def ending(episode: dict, stop: int | None) -> tuple[float, int]:
+    """(final distance [m], steps taken) when the episode stops at decision `stop`, or runs to
+    its end (None)."""
+    if stop is None:
+        return float(episode["final_distance_m"]), len(episode["decisions"])
+    return float(episode["decisions"][stop]["distance_to_goal_m"]), stop
+
+
 def replay(episode: dict, rule: StopRule) -> dict:
     """The episode as the rule would have ended it: final distance, success, steps taken."""
-    decisions = episode["decisions"]
-    i = first_stop(decisions, rule)
-    if i is None:
-        final, steps = float(episode["final_distance_m"]), len(decisions)
-    else:
-        final, steps = float(decisions[i]["distance_to_goal_m"]), i
+    i = first_stop(episode["decisions"], rule)
+    final, steps = ending(episode, i)
     return {"episode_id": episode["episode_id"], "trajectory_id": episode["trajectory_id"],
             "scene_category": episode["scene_category"], "stopped": i is not None,
             "final_distance_m": final, "success": final <= float(episode["success_radius_m"]),
