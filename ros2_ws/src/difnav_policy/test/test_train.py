@@ -299,6 +299,39 @@ def test_frozen_depth_cnn_keeps_its_weights_and_encodes_the_views_once(bag_dir, 
     a = fixed_noise_loss(after, images.batch(picks))
     b = fixed_noise_loss(after, features.batch(picks))
     assert a == pytest.approx(b, rel=1e-5)
+    # the episodes now view the encoded table: the images are no longer held
+    table = features.tables["depth"]
+    assert all(f.panorama["depth"].untyped_storage().data_ptr() == table.untyped_storage().data_ptr()
+               for f in data.features)
+
+
+def test_float16_feature_tables_halve_the_memory_and_give_float32_batches(bag_dir, cache_dir, tmp_path):
+    from difnav_policy.data.features import PackedSamples
+    from difnav_policy.training.config import TrainConfig, TrainConfigError
+    from difnav_policy.training.train import parse_args
+
+    policy = DifNavPolicy(small_config())
+    full = PackedSamples(load_training_data(policy, [bag_dir], cache_dir).dataset)
+    data = load_training_data(policy, [bag_dir], cache_dir, feature_dtype=torch.float16)
+    half = PackedSamples(data.dataset)
+    for key, table in half.tables.items():
+        assert table.dtype == torch.float16 and 2 * table.nbytes == full.tables[key].nbytes, key
+    picks = [len(half) - 1, 0, 3]
+    a, b = full.batch(picks), half.batch(picks)
+    reference = data.dataset.collate([data.dataset[i] for i in picks])
+    for key in a:
+        assert b[key].dtype == a[key].dtype and reference[key].dtype == a[key].dtype, key
+        assert torch.allclose(b[key].float(), a[key].float(), rtol=1e-3, atol=1e-3), key
+        assert torch.equal(reference[key], b[key]), key
+    out = train(small_config(), [bag_dir], tmp_path / "half.pt", steps=2, batch_size=4,
+                cache_dir=cache_dir, progress=False, feature_dtype="float16")
+    assert load_checkpoint(out)[0] is not None
+    with pytest.raises(TrainConfigError, match="feature_dtype must be one of"):
+        TrainConfig(steps=1, feature_dtype="float64").validate()
+    args = parse_args(["--bags", "b", "--out", "o.pt", "--steps", "1", "--feature-dtype", "float16"])
+    assert args.train_config.feature_dtype == "float16"
+    with pytest.raises(SystemExit):
+        parse_args(["--bags", "b", "--out", "o.pt", "--steps", "1", "--feature-dtype", "int8"])
 
 
 def test_train_only_the_distance_head_keeps_every_other_weight(bag_dir, cache_dir, tmp_path, monkeypatch):

@@ -71,7 +71,13 @@ class EpisodeFeatures:
     instr_mask: torch.Tensor  # [L] bool
 
     def decision(self, i: int) -> dict[str, torch.Tensor]:
-        return {k: v[i] for k, v in self.panorama.items()}
+        """The panorama features of decision i, in float32 also when held in float16."""
+        return {k: v[i].float() if v.is_floating_point() else v[i] for k, v in self.panorama.items()}
+
+    def to(self, dtype: torch.dtype) -> "EpisodeFeatures":
+        """Holds the floating panorama features in `dtype` (TrainConfig.feature_dtype); returns self."""
+        self.panorama = {k: v.to(dtype) if v.is_floating_point() else v for k, v in self.panorama.items()}
+        return self
 
 
 class FeatureCache:
@@ -245,6 +251,7 @@ class PackedSamples:
                 f.panorama[key] = tables[key][start:start + f.panorama[key].shape[0]]
             del parts
         self.tables = tables
+        self._episode_rows = list(zip(dataset.features, offsets))
         h = dataset.history_len
         index = torch.full((len(dataset), 1 + h), total, dtype=torch.long)
         episode = torch.empty(len(dataset), dtype=torch.long)
@@ -278,7 +285,8 @@ class PackedSamples:
     def encode_depth(self, depth_cnn: torch.nn.Module, chunk: int = 4096) -> None:
         """Replace the depth table's preprocessed images [N, V, 1, s, s] by depth_cnn's features
         [N, V, D], for a training whose depth CNN is frozen (TrainConfig.freeze_depth_cnn): the
-        state encoder then takes the features as they are."""
+        state encoder then takes the features as they are. The episodes' depth features become
+        views of the new table, so the images' memory is freed; they keep the table's dtype."""
         images = self.tables["depth"]
         if images.dim() != 5:
             raise ValueError(f"the depth table holds {tuple(images.shape[2:])} per view, not "
@@ -289,11 +297,15 @@ class PackedSamples:
         flat = images.reshape(n * v, *images.shape[2:])
         out = torch.cat([depth_cnn(flat[i:i + chunk].float()) for i in range(0, n * v, chunk)])
         depth_cnn.train(was_training)
-        self.tables["depth"] = out.view(n, v, -1)
+        encoded = out.view(n, v, -1).to(images.dtype)
+        self.tables["depth"] = encoded
+        for features, start in self._episode_rows:
+            rows = features.panorama["depth"].shape[0]
+            features.panorama["depth"] = encoded[start:start + rows]
 
     def batch(self, indices) -> dict[str, torch.Tensor]:
         indices = torch.as_tensor(indices, dtype=torch.long)
-        out = {f"{self.PANORAMA_PREFIX}{key}": table[self.index[indices]] for key, table in self.tables.items()}
+        out = {f"{self.PANORAMA_PREFIX}{key}": table[self.index[indices]].float() for key, table in self.tables.items()}
         episodes = self.episode[indices]
         mask = self.instr_mask[episodes]
         length = int(mask.any(dim=0).nonzero().max()) + 1

@@ -23,6 +23,7 @@ from typing import Any, Iterable, Mapping
 
 
 # DifNavPolicy's top-level modules, the units TrainConfig.train_only can train alone.
+FEATURE_DTYPES = ("float32", "float16")
 TRAINABLE_MODULES = ("state_encoder", "action_head", "distance_head", "goal_head", "stop_encoder")
 
 
@@ -72,6 +73,12 @@ class TrainConfig:
             the CNN on each panorama. Needs init or resume (a frozen random CNN is useless), the
             depth encoder "cnn" and the packed batches (one process, num_workers 0). Default
             False.
+        feature_dtype: The dtype in which the training samples' frozen features (RGB view
+            features, depth images, or their frozen-CNN encodings) are held in memory:
+            "float32" (default) or "float16", which halves most of a training run's memory (the
+            feature tables are about 110 kB per decision in float32: 119k samples took 22 of the
+            machine's 24 GB in session 11) at a rounding of about 5e-4 relative. Batches are cast
+            back to float32, so the model computes as before. Held-out bags stay float32.
         train_only: Train only these top-level modules of the policy (DifNavPolicy's
             state_encoder, action_head, distance_head, goal_head, stop_encoder) and keep every
             other weight of init or resume fixed, in eval mode (no dropout). For fine-tuning the
@@ -108,6 +115,7 @@ class TrainConfig:
     spacing: float | None = None
     hard_decision_weight: float = 1.0
     freeze_depth_cnn: bool = False
+    feature_dtype: str = "float32"
     train_only: tuple[str, ...] | None = None
     seed: int = 0
     device: str | None = None
@@ -153,6 +161,9 @@ class TrainConfig:
         if not isinstance(self.freeze_depth_cnn, bool):
             raise TrainConfigError(f"freeze_depth_cnn must be True or False, got "
                                    f"{self.freeze_depth_cnn!r}", "freeze_depth_cnn")
+        if self.feature_dtype not in FEATURE_DTYPES:
+            raise TrainConfigError(f"feature_dtype must be one of {list(FEATURE_DTYPES)}, got "
+                                   f"{self.feature_dtype!r}", "feature_dtype")
         if self.train_only is not None:
             modules = self.train_only
             if (not isinstance(modules, tuple) or not modules
@@ -234,6 +245,8 @@ _FLAGS: dict[str, tuple[dict[str, Any], str]] = {
                                               "often than straight-on ones (default %(default)s)"),
     "freeze_depth_cnn": ({"action": "store_true"}, "keep the depth CNN of --init/--resume fixed and "
                                                    "encode the cached depth views once"),
+    "feature_dtype": ({"choices": FEATURE_DTYPES}, "dtype of the frozen feature tables in memory; "
+                                                   "float16 halves them (default %(default)s)"),
     "train_only": ({"nargs": "+", "choices": TRAINABLE_MODULES, "metavar": "MODULE"},
                    "train only these modules of --init/--resume (state_encoder, action_head, "
                    "distance_head, goal_head, stop_encoder); the rest stays fixed"),

@@ -100,9 +100,11 @@ class TrainingData:
 
 def load_training_data(policy: DifNavPolicy, bag_dirs: Sequence[str | os.PathLike],
                        cache_dir: str | os.PathLike | None = None,
-                       spacing: float | None = None) -> TrainingData:
+                       spacing: float | None = None,
+                       feature_dtype: torch.dtype = torch.float32) -> TrainingData:
     """Read every complete episode bag under bag_dirs, build samples and their frozen features
-    (from the cache when present). Episodes without a labelled decision are left out."""
+    (from the cache when present), held in feature_dtype (TrainConfig.feature_dtype). Episodes
+    without a labelled decision are left out."""
     cfg = policy.config
     cache = FeatureCache(policy, cache_dir)
     bags, records, features, samples = [], [], [], []
@@ -121,6 +123,7 @@ def load_training_data(policy: DifNavPolicy, bag_dirs: Sequence[str | os.PathLik
         if feats is None:
             feats = cache.compute_and_store(bag, record)
         cache.check(bag, feats, record)
+        feats.to(feature_dtype)
         for d in record.decisions:  # the features replace the images from here on
             d.rgb = d.depth = None
         samples.extend(episode_samples)
@@ -312,7 +315,8 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
     # Rank 0 fills the feature cache first; the others then read it instead of re-encoding.
     if world > 1 and rank != 0:
         torch.distributed.barrier()
-    data = load_training_data(policy, bag_dirs, cache_dir, spacing)
+    data = load_training_data(policy, bag_dirs, cache_dir, spacing,
+                              feature_dtype=getattr(torch, settings.feature_dtype))
     if world > 1 and rank == 0:
         torch.distributed.barrier()
 
