@@ -1,12 +1,21 @@
 # Shared by the stop recipes (scripts/recipe_stop_*.sh); source it, don't run it.
-# Sets the environment and defines: rollouts (in-process collection on data/big train),
+# Sets the environment and $bundle (E7, see below) and defines: rollouts (in-process collection on data/big train),
 # features (the feature cache of bag directories), trace (a never-stop traced evaluation of
 # held-out episodes, two halves side by side, merged into DIR/stop_traces.json).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 . ./env.sh >/dev/null
 export OMP_NUM_THREADS=1
-bundle=ros2_ws/src/difnav_policy/checkpoints/difnav_default.pt
+# E7 with 32 samples per decision, the checkpoint bundled in sessions 7-10 and the start of
+# sessions 8-11: these recipes call it "the bundle". Taken from git history, so that they
+# still start from it after the bundled checkpoint changed (session 11).
+bundle=runs/e7/difnav_default.pt  # this file name names its stop_signals output
+if [ ! -s $bundle ]; then
+  mkdir -p runs/e7
+  git show 6b82210:ros2_ws/src/difnav_policy/checkpoints/difnav_default.pt > $bundle.part || {
+    echo "E7 (commit 6b82210) is not in this clone's history: clone without --depth" >&2; exit 1; }
+  mv $bundle.part $bundle
+fi
 rollouts() { python -m difnav_policy.evaluation.in_process collect --dataset data/big --split train "$@"; }
 features() { python -m difnav_policy.data.features --config ros2_ws/src/difnav_policy/config/bundled.json "$@"; }
 
