@@ -1,10 +1,13 @@
 #!/usr/bin/env bash
-# The exact commands that trained the bundled checkpoint (session 6, E7; results in README.md here).
-# scripts/recipe_big_routes.sh runs them in order (about 2.5 hours on 2 cores) and resumes.
+# The exact commands that trained the bundled checkpoint (session 11, R1; results in README.md here).
+# scripts/recipe_dagger_own_rollouts.sh takes E7 (sessions 6-10's bundle, trained by
+# scripts/recipe_big_routes.sh) from git history, collects its never-stop rollouts and its
+# demonstrations where missing, trains R1 and measures E7 and R1 (about 3 hours on 2 cores from
+# nothing; it resumes).
 set -euo pipefail
 cd "$(dirname "$0")/../../../.."
 . ./env.sh
-scripts/recipe_big_routes.sh runs/s6
-# 32 samples per decision: chosen in session 7 on the held-out routes (docs/experiments.md, S4)
-python scripts/bundle_checkpoint.py runs/s6/e7.pt --stop-threshold 0.15 --num-samples 32 \
-  --description "DifNav bundled default: E7 of session 6 (scripts/recipe_big_routes.sh): E6 continued 7000 x 64 on data/big with the depth CNN frozen; 32 samples per decision (session 7, chosen on the held-out routes)"
+scripts/recipe_dagger_own_rollouts.sh runs/s11
+# The stop threshold (0.15) and the 32 samples per decision are E7's, kept.
+python scripts/bundle_checkpoint.py runs/s11/r1.pt --stop-threshold 0.15 --num-samples 32 \
+  --description "DifNav bundled default: R1 of session 11 (scripts/recipe_dagger_own_rollouts.sh): E7 after one DAgger round on 1,413 of its own never-stop rollouts, the motion trained, E7's stop kept in a frozen stop encoder; 32 samples per decision"
