@@ -75,10 +75,11 @@ class TrainConfig:
             False.
         feature_dtype: The dtype in which the training samples' frozen features (RGB view
             features, depth images, or their frozen-CNN encodings) are held in memory:
-            "float32" (default) or "float16", which halves most of a training run's memory (the
-            feature tables are about 110 kB per decision in float32: 119k samples took 22 of the
-            machine's 24 GB in session 11) at a rounding of about 5e-4 relative. Batches are cast
-            back to float32, so the model computes as before. Held-out bags stay float32.
+            "float32" (default) or "float16", which halves the tables held through the training
+            at a rounding of about 5e-4 relative (session 11, 21,600 samples: 1.36 -> 0.68 GB;
+            peak RSS while loading 4.09 -> 3.54 GB, as each bag is read in float32 first; 119k
+            samples in float32 took 22 of the machine's 24 GB). Batches are cast back to
+            float32, so the model computes as before. Held-out bags stay float32.
         train_only: Train only these top-level modules of the policy (DifNavPolicy's
             state_encoder, action_head, distance_head, goal_head, stop_encoder) and keep every
             other weight of init or resume fixed, in eval mode (no dropout). For fine-tuning the
