@@ -30,16 +30,9 @@ from typing import Sequence
 import numpy as np
 from scipy.stats import binomtest
 
-from .stop_rules import StopRule, load_traces, replay
+from .stop_rules import StopRule, load_traces, reached, replay
 
 OWN_RULE = StopRule("own", 0.5)
-
-
-def reached(episode: dict) -> bool:
-    """A perfect stop succeeds: some decision (or the end) stood within the success radius."""
-    radius = float(episode["success_radius_m"])
-    return min([float(d["distance_to_goal_m"]) for d in episode["decisions"]]
-               + [float(episode["final_distance_m"])]) <= radius
 
 
 def outcomes(runs: Sequence[list[dict]], rule: StopRule = OWN_RULE) -> dict[str, np.ndarray]:

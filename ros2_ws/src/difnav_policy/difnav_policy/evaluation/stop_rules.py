@@ -119,13 +119,15 @@ def evaluate_rule(episodes: list[dict], rule: StopRule) -> dict:
             "per_category": per_category}
 
 
+def reached(episode: dict) -> bool:
+    """A perfect stop succeeds: some decision (or the end) stood within the success radius."""
+    distances = [float(d["distance_to_goal_m"]) for d in episode["decisions"]] + [float(episode["final_distance_m"])]
+    return min(distances) <= float(episode["success_radius_m"])
+
+
 def oracle_rate(episodes: list[dict]) -> float:
-    """The ceiling of any stop rule: some decision stood within the success radius (or the end did)."""
-    hits = 0
-    for e in episodes:
-        distances = [float(d["distance_to_goal_m"]) for d in e["decisions"]] + [float(e["final_distance_m"])]
-        hits += min(distances) <= float(e["success_radius_m"])
-    return 100.0 * hits / max(len(episodes), 1)
+    """The ceiling of any stop rule: the share of episodes a perfect stop would win."""
+    return 100.0 * sum(reached(e) for e in episodes) / max(len(episodes), 1)
 
 
 FIRINGS = ("inside", "before_reaching", "after_leaving", "motion_never_reached",
