@@ -355,10 +355,10 @@ def test_train_only_the_distance_head_keeps_every_other_weight(bag_dir, cache_di
     # (dropout, batch-norm statistics): every training step sees them in eval mode.
     modes, compute_loss = [], DifNavPolicy.compute_loss
 
-    def recording(policy, batch, generator=None):
+    def recording(policy, batch, generator=None, **kwargs):
         if policy.training:
             modes.append((policy.state_encoder.training, policy.distance_head.training))
-        return compute_loss(policy, batch, generator)
+        return compute_loss(policy, batch, generator, **kwargs)
 
     monkeypatch.setattr(DifNavPolicy, "compute_loss", recording)
     head = train(None, [bag_dir], tmp_path / "head.pt", init=base, steps=4, batch_size=4, lr=1e-2,
@@ -399,6 +399,41 @@ def test_a_stop_encoder_starts_as_the_state_encoder_and_trains_alone(bag_dir, ca
     c = trained.act(batch, num_samples=3, generator=torch.Generator().manual_seed(0))
     assert torch.allclose(a.samples, c.samples, atol=1e-6)  # the motion is untouched
     assert not torch.allclose(a.predicted_distance, c.predicted_distance)
+
+
+def test_a_fixed_stop_is_left_out_of_the_training_step(bag_dir, cache_dir, tmp_path, monkeypatch):
+    """R1's recipe (the motion trains, the stop encoder and distance head stay fixed) skips the
+    distance loss, whose forward pass would train nothing; where L_dist reaches a trained
+    encoder it stays in."""
+    base = train(small_config(), [bag_dir], tmp_path / "base.pt", steps=2, batch_size=4,
+                 cache_dir=cache_dir, progress=False)
+    branched = train(None, [bag_dir], tmp_path / "branched.pt", init=base, init_changes={"stop_encoder": True},
+                     steps=1, batch_size=4, cache_dir=cache_dir, progress=False,
+                     train_only=("stop_encoder", "distance_head"), freeze_depth_cnn=True)
+    calls, compute_loss = [], DifNavPolicy.compute_loss
+
+    def recording(policy, batch, generator=None, distance=True):
+        if policy.training:
+            calls.append(distance)
+        return compute_loss(policy, batch, generator, distance=distance)
+
+    monkeypatch.setattr(DifNavPolicy, "compute_loss", recording)
+    motion = train(None, [bag_dir], tmp_path / "motion.pt", init=branched, steps=3, batch_size=4, lr=1e-2,
+                   cache_dir=cache_dir, progress=False, train_only=("state_encoder", "action_head"),
+                   freeze_depth_cnn=True, val_bags=[bag_dir], val_every=2)
+    assert calls == [False] * 3
+    log = json.loads(motion.with_suffix(".log.json").read_text())
+    steps = [h for h in log["losses"] if "loss" in h and "val_loss" not in h]
+    assert steps and all("distance" not in h and h["loss"] == h["diffusion"] for h in steps)
+    assert any("val_distance_mae_m" in h for h in log["losses"])  # the stop is still measured
+    before, after = load_checkpoint(branched)[0].state_dict(), load_checkpoint(motion)[0].state_dict()
+    changed = {k.split(".")[0] for k in before if not torch.equal(before[k], after[k])}
+    assert changed == {"state_encoder", "action_head"}
+
+    calls.clear()
+    train(None, [bag_dir], tmp_path / "shared.pt", init=base, steps=2, batch_size=4, cache_dir=cache_dir,
+          progress=False, train_only=("state_encoder", "action_head"), freeze_depth_cnn=True)
+    assert calls == [True] * 2  # no stop encoder: L_dist trains the shared state encoder
 
 
 def test_fresh_modules_start_from_new_weights(bag_dir, cache_dir, tmp_path):

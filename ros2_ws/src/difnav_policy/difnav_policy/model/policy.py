@@ -176,11 +176,14 @@ class DifNavPolicy(nn.Module):
             s = self.stop_encoder(self._to_device(batch))
         return self.distance_head(s)
 
-    def compute_loss(self, batch: dict[str, torch.Tensor], generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+    def compute_loss(self, batch: dict[str, torch.Tensor], generator: torch.Generator | None = None,
+                     distance: bool = True) -> dict[str, torch.Tensor]:
         """L = L_WP + lambda * L_dist (+ goal_auxiliary_weight * L_goal). Keys: pano_rgb,
         pano_depth [B, 1+H, V, ...], history_mask, history_geometry, headings, instr_tokens,
         instr_mask, action [B, horizon, 2] metres, distance [B] metres, stop [B] bool; goal
-        [B, 3] with the goal head."""
+        [B, 3] with the goal head. distance=False leaves L_dist out (no "distance" key): for a
+        training whose distance head and the encoder it reads are both fixed, where its forward
+        pass would train nothing."""
         for key in ("action", "distance", "stop"):
             if key not in batch:
                 raise ValueError(f"compute_loss batch lacks {key!r}")
@@ -193,9 +196,12 @@ class DifNavPolicy(nn.Module):
             action_loss = self.action_head.loss(s, action, batch["stop"])
         else:
             action_loss = self.action_head.loss(s, self.normalise_action(action), generator=generator)
-        dist_loss = self.distance_head.loss(self.stop_logit(batch, s), batch["distance"], batch["stop"])
-        loss = action_loss + self.config.distance_loss_weight * dist_loss
-        out = {"diffusion": action_loss.detach(), "distance": dist_loss.detach()}
+        loss = action_loss
+        out = {"diffusion": action_loss.detach()}
+        if distance:
+            dist_loss = self.distance_head.loss(self.stop_logit(batch, s), batch["distance"], batch["stop"])
+            loss = loss + self.config.distance_loss_weight * dist_loss
+            out["distance"] = dist_loss.detach()
         if self.goal_head is not None:
             if "goal" not in batch:
                 raise ValueError("goal_auxiliary_weight > 0 needs the batch's goal [B, 3] (from the episode records)")

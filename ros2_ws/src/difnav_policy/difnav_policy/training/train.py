@@ -149,9 +149,13 @@ class _LossModule(nn.Module):
     def __init__(self, policy: DifNavPolicy):
         super().__init__()
         self.policy = policy
+        # A fixed distance head on a fixed encoder (e.g. R1's frozen stop_encoder) would cost a
+        # whole state-encoder pass per step for a loss that trains nothing.
+        reads = policy.stop_encoder if policy.stop_encoder is not None else policy.state_encoder
+        self.distance = any(p.requires_grad for m in (policy.distance_head, reads) for p in m.parameters())
 
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        return self.policy.compute_loss(batch)
+        return self.policy.compute_loss(batch, distance=self.distance)
 
 
 def load_config(spec: str | os.PathLike | DifNavConfig) -> DifNavConfig:
