@@ -177,6 +177,8 @@ def bench_config(name: str, repeats: int, num_samples: int, jit: bool, reference
             "frozen_encoders": _flops(lambda: policy.encode_panorama_frozen(rgb, depth)),
             "state_encoder": _flops(lambda: policy.state(batch)),
             "sampling": _flops(lambda: policy.action_head.sample(s, num_samples, gen)) if head is not None else 0,
+            # the distance head, on the stop encoder's own pass where the config has one
+            "stop": _flops(lambda: policy.stop_logit(batch, s)),
         }
     trainable = sum(p.numel() for p in policy.parameters() if p.requires_grad)
     frozen = policy.frozen_parameter_count()

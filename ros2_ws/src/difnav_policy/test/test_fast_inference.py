@@ -180,3 +180,8 @@ def test_bench_latency_reports_both_paths(tmp_path):
     for mode in r["modes"].values():
         assert mode["decision"]["median"] > 0 and set(mode["parts_ms"]) >= {"frozen_encoders", "sampling"}
     assert r["waypoint_diff_m"] < 1e-4
+    # The stop's FLOPs count the stop encoder's own pass where the config has one.
+    assert 0 < r["flops"]["stop"] < r["flops"]["state_encoder"]
+    path.write_text(json.dumps({**config.to_dict(), "stop_encoder": True}))
+    branched = bench_config(str(path), repeats=1, num_samples=4, jit=False, reference=False, clock="cpu")
+    assert branched["flops"]["stop"] == r["flops"]["stop"] + r["flops"]["state_encoder"]
