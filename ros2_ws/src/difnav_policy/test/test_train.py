@@ -289,20 +289,25 @@ def test_frozen_depth_cnn_keeps_its_weights_and_encodes_the_views_once(bag_dir, 
     assert not torch.equal(before.state_encoder.rgb_proj.linear.weight,
                            after.state_encoder.rgb_proj.linear.weight)
 
-    # The encoded table gives the loss of the images through the CNN.
+    # Depth encoded as the episodes are read gives the loss of the images through the CNN.
+    cnn = after.state_encoder.depth_cnn
     data = load_training_data(after, [bag_dir], cache_dir)
-    images, features = PackedSamples(data.dataset), PackedSamples(data.dataset)
-    features.encode_depth(after.state_encoder.depth_cnn)
+    encoded = load_training_data(after, [bag_dir], cache_dir, depth_cnn=cnn)
+    assert all(f.panorama["depth"].dim() == 5 for f in data.features)
+    assert all(f.panorama["depth"].shape == (g.panorama["depth"].shape[0], g.panorama["depth"].shape[1], cnn.out_dim)
+               for f, g in zip(encoded.features, data.features))
     with pytest.raises(ValueError, match="not preprocessed depth images"):
-        features.encode_depth(after.state_encoder.depth_cnn)
+        encoded.features[0].encode_depth(cnn)
+    images, features = PackedSamples(data.dataset), PackedSamples(encoded.dataset)
     picks = list(range(len(images)))
     a = fixed_noise_loss(after, images.batch(picks))
     b = fixed_noise_loss(after, features.batch(picks))
     assert a == pytest.approx(b, rel=1e-5)
-    # the episodes now view the encoded table: the images are no longer held
+    # the episodes view the packed table: nothing but the encoded features is held
     table = features.tables["depth"]
+    assert table.shape[1:] == (encoded.features[0].panorama["depth"].shape[1], cnn.out_dim)
     assert all(f.panorama["depth"].untyped_storage().data_ptr() == table.untyped_storage().data_ptr()
-               for f in data.features)
+               for f in encoded.features)
 
 
 def test_float16_feature_tables_halve_the_memory_and_give_float32_batches(bag_dir, cache_dir, tmp_path):

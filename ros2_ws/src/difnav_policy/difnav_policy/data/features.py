@@ -79,6 +79,29 @@ class EpisodeFeatures:
         self.panorama = {k: v.to(dtype) if v.is_floating_point() else v for k, v in self.panorama.items()}
         return self
 
+    @torch.no_grad()
+    def encode_depth(self, depth_cnn: torch.nn.Module, chunk: int = 4096) -> "EpisodeFeatures":
+        """Replace the preprocessed depth images [N, V, 1, s, s] by depth_cnn's features [N, V, D],
+        for a training whose depth CNN is frozen (TrainConfig.freeze_depth_cnn): the state encoder
+        then takes the features as they are, and the images, most of the episode's memory, are
+        dropped at load time instead of being gathered into a table first. Returns self."""
+        images = self.panorama["depth"]
+        if images.dim() != 5:
+            raise ValueError(f"the depth features are {tuple(images.shape[2:])} per view, not "
+                             "preprocessed depth images (already encoded, or a frozen ResNet-50)")
+        was_training = depth_cnn.training
+        depth_cnn.eval()
+        try:
+            n, v = images.shape[:2]
+            flat = images.reshape(n * v, *images.shape[2:])
+            device = next(depth_cnn.parameters()).device
+            out = torch.cat([depth_cnn(flat[i:i + chunk].to(device).float()).cpu()
+                             for i in range(0, n * v, chunk)])
+        finally:
+            depth_cnn.train(was_training)
+        self.panorama["depth"] = out.view(n, v, -1).to(images.dtype)
+        return self
+
 
 class FeatureCache:
     """Computes frozen features with `policy` and keeps them under `cache_dir`, one file per bag."""
@@ -280,28 +303,6 @@ class PackedSamples:
 
     def __len__(self) -> int:
         return int(self.index.shape[0])
-
-    @torch.no_grad()
-    def encode_depth(self, depth_cnn: torch.nn.Module, chunk: int = 4096) -> None:
-        """Replace the depth table's preprocessed images [N, V, 1, s, s] by depth_cnn's features
-        [N, V, D], for a training whose depth CNN is frozen (TrainConfig.freeze_depth_cnn): the
-        state encoder then takes the features as they are. The episodes' depth features become
-        views of the new table, so the images' memory is freed; they keep the table's dtype."""
-        images = self.tables["depth"]
-        if images.dim() != 5:
-            raise ValueError(f"the depth table holds {tuple(images.shape[2:])} per view, not "
-                             "preprocessed depth images (already encoded, or a frozen ResNet-50)")
-        was_training = depth_cnn.training
-        depth_cnn.eval()
-        n, v = images.shape[:2]
-        flat = images.reshape(n * v, *images.shape[2:])
-        out = torch.cat([depth_cnn(flat[i:i + chunk].float()) for i in range(0, n * v, chunk)])
-        depth_cnn.train(was_training)
-        encoded = out.view(n, v, -1).to(images.dtype)
-        self.tables["depth"] = encoded
-        for features, start in self._episode_rows:
-            rows = features.panorama["depth"].shape[0]
-            features.panorama["depth"] = encoded[start:start + rows]
 
     def batch(self, indices) -> dict[str, torch.Tensor]:
         indices = torch.as_tensor(indices, dtype=torch.long)

@@ -117,7 +117,7 @@ class StateEncoder(nn.Module):
     def encode_panoramas(self, rgb: torch.Tensor, depth: torch.Tensor, headings: torch.Tensor) -> torch.Tensor:
         """rgb [N, V, Drgb], depth [N, V, 1, h, w] (cnn) or [N, V, Dd], headings [N, V] -> O' [N, V, D].
         Depth features [N, V, Dd] are taken as they are also with the CNN: a training with a
-        frozen depth CNN encodes its cached views once (PackedSamples.encode_depth)."""
+        frozen depth CNN encodes its cached views once (EpisodeFeatures.encode_depth)."""
         n, v = rgb.shape[:2]
         if self.depth_cnn is not None and depth.dim() == 5:
             depth_feat = self.depth_cnn(depth.reshape(n * v, *depth.shape[2:])).view(n, v, -1)

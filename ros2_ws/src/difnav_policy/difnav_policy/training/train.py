@@ -101,10 +101,12 @@ class TrainingData:
 def load_training_data(policy: DifNavPolicy, bag_dirs: Sequence[str | os.PathLike],
                        cache_dir: str | os.PathLike | None = None,
                        spacing: float | None = None,
-                       feature_dtype: torch.dtype = torch.float32) -> TrainingData:
+                       feature_dtype: torch.dtype = torch.float32,
+                       depth_cnn: nn.Module | None = None) -> TrainingData:
     """Read every complete episode bag under bag_dirs, build samples and their frozen features
     (from the cache when present), held in feature_dtype (TrainConfig.feature_dtype). Episodes
-    without a labelled decision are left out."""
+    without a labelled decision are left out. depth_cnn: a frozen depth CNN that encodes each
+    episode's depth views as it is read (EpisodeFeatures.encode_depth)."""
     cfg = policy.config
     cache = FeatureCache(policy, cache_dir)
     bags, records, features, samples = [], [], [], []
@@ -123,6 +125,8 @@ def load_training_data(policy: DifNavPolicy, bag_dirs: Sequence[str | os.PathLik
         if feats is None:
             feats = cache.compute_and_store(bag, record)
         cache.check(bag, feats, record)
+        if depth_cnn is not None:
+            feats.encode_depth(depth_cnn)
         feats.to(feature_dtype)
         for d in record.decisions:  # the features replace the images from here on
             d.rgb = d.depth = None
@@ -213,6 +217,29 @@ def warm_start(policy: DifNavPolicy, changes: dict, fresh: Sequence[str] = ()) -
              f"new: {sorted(k for k in own if k not in source) or 'none'}, "
              f"dropped: {sorted(k for k in source if k not in own) or 'none'}")
     return changed
+
+
+def frozen_depth_cnn(policy: DifNavPolicy, trained: bool, packed: bool) -> nn.Module:
+    """TrainConfig.freeze_depth_cnn: fix the state encoder's depth CNN (and the stop encoder's,
+    which must equal it, since one encoding of the views serves both) and return it, to encode
+    the cached depth views once (load_training_data). trained: the policy comes from init or
+    resume; packed: the batches come from PackedSamples (one process, no loader workers)."""
+    depth_cnn = policy.state_encoder.depth_cnn
+    if depth_cnn is None:
+        raise ValueError("freeze_depth_cnn needs the depth encoder 'cnn' (a ResNet-50 is frozen anyway)")
+    if not trained:
+        raise ValueError("freeze_depth_cnn needs init or resume: a trained depth CNN to keep")
+    if not packed:
+        raise ValueError("freeze_depth_cnn needs the packed batches (one process, num_workers 0)")
+    depth_cnn.requires_grad_(False)
+    if policy.stop_encoder is not None:
+        stop_cnn = policy.stop_encoder.depth_cnn
+        if any(not torch.equal(a, b) for a, b in zip(depth_cnn.state_dict().values(),
+                                                     stop_cnn.state_dict().values())):
+            raise ValueError("freeze_depth_cnn: the stop encoder's depth CNN differs from the "
+                             "state encoder's, so one encoding cannot serve both")
+        stop_cnn.requires_grad_(False)
+    return depth_cnn
 
 
 def freeze_all_but(policy: DifNavPolicy, modules: Sequence[str] | None, trained: bool) -> list[nn.Module]:
@@ -316,11 +343,15 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
                                 distance_loss_weight=float(settings.distance_loss_weight))
     policy.to(dev)
 
+    depth_cnn = None
+    if settings.freeze_depth_cnn:
+        depth_cnn = frozen_depth_cnn(policy, trained=init is not None or resume_state is not None,
+                                     packed=world == 1 and num_workers == 0)
     # Rank 0 fills the feature cache first; the others then read it instead of re-encoding.
     if world > 1 and rank != 0:
         torch.distributed.barrier()
     data = load_training_data(policy, bag_dirs, cache_dir, spacing,
-                              feature_dtype=getattr(torch, settings.feature_dtype))
+                              feature_dtype=getattr(torch, settings.feature_dtype), depth_cnn=depth_cnn)
     if world > 1 and rank == 0:
         torch.distributed.barrier()
 
@@ -379,25 +410,9 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
     if warmup_steps is None:
         warmup_steps = min(500, total_steps // 10)
 
-    if settings.freeze_depth_cnn:
-        depth_cnn = policy.state_encoder.depth_cnn
-        if depth_cnn is None:
-            raise ValueError("freeze_depth_cnn needs the depth encoder 'cnn' (a ResNet-50 is frozen anyway)")
-        if init is None and resume_state is None:
-            raise ValueError("freeze_depth_cnn needs init or resume: a trained depth CNN to keep")
-        if packed is None:
-            raise ValueError("freeze_depth_cnn needs the packed batches (one process, num_workers 0)")
-        depth_cnn.requires_grad_(False)
-        if policy.stop_encoder is not None:
-            # The cached views are encoded once for both encoders: they must share the CNN's weights.
-            stop_cnn = policy.stop_encoder.depth_cnn
-            if any(not torch.equal(a, b) for a, b in zip(depth_cnn.state_dict().values(),
-                                                         stop_cnn.state_dict().values())):
-                raise ValueError("freeze_depth_cnn: the stop encoder's depth CNN differs from the "
-                                 "state encoder's, so one encoding cannot serve both")
-            stop_cnn.requires_grad_(False)
-        packed.encode_depth(depth_cnn)  # held-out batches keep their images: same features
-        log.info("depth CNN frozen: %d cached depth views encoded once", int(packed.tables["depth"].shape[0]))
+    if depth_cnn is not None:
+        log.info("depth CNN frozen: %d depth views encoded once, as they were read",
+                 int(packed.tables["depth"].shape[0]))
     frozen_modules = freeze_all_but(policy, settings.train_only, init is not None or resume_state is not None)
     trainable = [p for p in policy.parameters() if p.requires_grad]
     optimizer = make_optimizer(trainable, settings.lr, settings.weight_decay)
