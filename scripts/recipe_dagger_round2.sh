@@ -58,3 +58,13 @@ for part in holdout val_seen val_unseen; do
       $out/${part}_r2_s1/stop_traces.json --names ${base^^} R2 --out $out/compare_${part}_${base}
   done
 done
+
+# The per-round table and plot of each part: E7 (BC), R1, R2
+for part in holdout val_seen val_unseen; do
+  rounds=()
+  for model in e7 r1; do
+    rounds+=(--round ${model^^} $r1dir/${part}_${model}_s0/stop_traces.json $r1dir/${part}_${model}_s1/stop_traces.json)
+  done
+  rounds+=(--round R2 $out/${part}_r2_s0/stop_traces.json $out/${part}_r2_s1/stop_traces.json)
+  python -m difnav_policy.evaluation.rounds "${rounds[@]}" --title "DAgger rounds, $part" --out $out/rounds_$part
+done
