@@ -22,16 +22,11 @@ mkdir -p $out
 
 # E7's never-stop rollouts on the third instruction of every training route, and 240 clean
 # first-instruction demonstrations (sessions 8 and 9)
-never_stop() {
-  local dir=$1 skip=$2 episodes=$3 seed=$4
-  [ -f $dir/collect_summary.json ] || rollouts --checkpoint $bundle --alpha 0 --never-stop --max-steps 45 \
-    --num-samples 8 --skip $skip --episodes $episodes --seed $seed --out $dir
-}
-never_stop $s8/bags/ns_a 2880 240 21 &
-never_stop $s8/bags/ns_b 3120 240 22 &
+never_stop $bundle $s8/bags/ns_a 2880 240 21 &
+never_stop $bundle $s8/bags/ns_b 3120 240 22 &
 wait
-never_stop $s9/bags/ns_c 3360 480 23 &
-never_stop $s9/bags/ns_d 3840 480 24 &
+never_stop $bundle $s9/bags/ns_c 3360 480 23 &
+never_stop $bundle $s9/bags/ns_d 3840 480 24 &
 wait
 [ -f $s8/bags/expert/collect_summary.json ] || rollouts --episodes 240 --out $s8/bags/expert
 

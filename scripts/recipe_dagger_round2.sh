@@ -20,13 +20,8 @@ r1=$r1dir/r1.pt
 [ -s $r1 ] || { echo "$r1 is missing: run scripts/recipe_dagger_own_rollouts.sh first" >&2; exit 1; }
 mkdir -p $out
 
-never_stop() {
-  local dir=$1 skip=$2 episodes=$3 seed=$4
-  [ -f $dir/collect_summary.json ] || rollouts --checkpoint $r1 --alpha 0 --never-stop --max-steps 45 \
-    --num-samples 8 --skip $skip --episodes $episodes --seed $seed --out $dir
-}
-never_stop $out/bags/r1_a 1440 480 31 &
-never_stop $out/bags/r1_b 1920 480 32 &
+never_stop $r1 $out/bags/r1_a 1440 480 31 &
+never_stop $r1 $out/bags/r1_b 1920 480 32 &
 wait
 # The held-out routes leave the new directories too (the same 27 routes: the script is seeded)
 python scripts/holdout_routes.py data/big data/default --out $out/holdout_ids.txt \

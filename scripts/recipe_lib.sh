@@ -1,6 +1,6 @@
-# Shared by the stop recipes (scripts/recipe_stop_*.sh); source it, don't run it.
+# Shared by the stop and DAgger recipes (scripts/recipe_stop_*.sh, recipe_dagger_*.sh); source it, do not run it.
 # Sets the environment and $bundle (E7, see below) and defines: rollouts (in-process collection on data/big train),
-# features (the feature cache of bag directories), trace (a never-stop traced evaluation of
+# never_stop (DAgger rollouts of a checkpoint), features (the feature cache of bag directories), trace (a never-stop traced evaluation of
 # held-out episodes, two halves side by side, merged into DIR/stop_traces.json).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
@@ -17,6 +17,13 @@ if [ ! -s $bundle ]; then
   mv $bundle.part $bundle
 fi
 rollouts() { python -m difnav_policy.evaluation.in_process collect --dataset data/big --split train "$@"; }
+# never_stop CKPT DIR SKIP EPISODES SEED: the policy alone on training routes, its stop ignored,
+# every state labelled by the expert (DAgger's rollouts); skipped when DIR is complete
+never_stop() {
+  local ckpt=$1 dir=$2 skip=$3 episodes=$4 seed=$5
+  [ -f $dir/collect_summary.json ] || rollouts --checkpoint $ckpt --alpha 0 --never-stop --max-steps 45 \
+    --num-samples 8 --skip $skip --episodes $episodes --seed $seed --out $dir
+}
 features() { python -m difnav_policy.data.features --config ros2_ws/src/difnav_policy/config/bundled.json "$@"; }
 
 # trace CKPT DIR SEED IDS [EVAL ARGS...]: skipped when DIR/stop_traces.json exists
