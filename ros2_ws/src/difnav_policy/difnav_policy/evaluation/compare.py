@@ -55,22 +55,36 @@ def check_paired(a_runs: Sequence[list[dict]], b_runs: Sequence[list[dict]]) -> 
         raise ValueError("a run holds an episode twice")
 
 
+def route_totals(table: dict[str, np.ndarray], episodes: Sequence[dict]) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """The routes of the episodes (sorted), per route the summed successes [R, 2] of the
+    outcomes table (with the rule, with a perfect stop) over its instructions and runs, and its
+    trials [R]."""
+    route_of = {str(e["episode_id"]): str(e["trajectory_id"]) for e in episodes}
+    routes = sorted(set(route_of.values()))
+    index = {r: i for i, r in enumerate(routes)}
+    sums, trials = np.zeros((len(routes), 2)), np.zeros(len(routes))
+    for key, done in table.items():
+        sums[index[route_of[key]]] += done.sum(axis=0)
+        trials[index[route_of[key]]] += done.shape[0]
+    return routes, sums, trials
+
+
+def category_sr(table: dict[str, np.ndarray], episodes: Sequence[dict]) -> dict[str, float]:
+    """SR per scene category of the outcomes table, each episode's mean over the runs."""
+    categories: dict[str, list[float]] = defaultdict(list)
+    for e in episodes:
+        categories[e["scene_category"]].append(table[str(e["episode_id"])][:, 0].mean())
+    return {c: 100.0 * float(np.mean(v)) for c, v in sorted(categories.items())}
+
+
 def compare(a_runs: Sequence[list[dict]], b_runs: Sequence[list[dict]], rule: StopRule = OWN_RULE,
             resamples: int = 10000, seed: int = 0) -> dict:
     """The paired, route-level comparison of B against A (see the module docstring)."""
     check_paired(a_runs, b_runs)
     a, b = outcomes(a_runs, rule), outcomes(b_runs, rule)
     episodes = {str(e["episode_id"]): e for e in a_runs[0]}
-    route_of = {k: str(e["trajectory_id"]) for k, e in episodes.items()}
-    routes = sorted(set(route_of.values()))
-    members = {r: [k for k in sorted(episodes) if route_of[k] == r] for r in routes}
-    # per route: summed successes and trials, for the SR and the ceiling of A and B
-    sums = np.array([[[a[k][:, j].sum(), b[k][:, j].sum()] for j in (0, 1)]
-                     for r in routes for k in members[r]], dtype=float)
-    route_index = np.repeat(np.arange(len(routes)), [len(members[r]) for r in routes])
-    per_route = np.zeros((len(routes), 2, 2))
-    np.add.at(per_route, route_index, sums)
-    trials = np.array([len(members[r]) * len(a_runs) for r in routes], dtype=float)
+    routes, a_sums, trials = route_totals(a, a_runs[0])
+    per_route = np.stack([a_sums, route_totals(b, a_runs[0])[1]], axis=-1)  # [R, 2 (sr, ceiling), 2 (a, b)]
 
     def points(route_sums: np.ndarray, route_trials: np.ndarray) -> np.ndarray:
         return 100.0 * route_sums.sum(axis=0) / route_trials.sum()  # [2 (sr, ceiling), 2 (a, b)]
@@ -85,10 +99,8 @@ def compare(a_runs: Sequence[list[dict]], b_runs: Sequence[list[dict]], rule: St
     worse = int((route_sr[:, 1] < route_sr[:, 0]).sum())
     won = int(sum((b[k][:, 0] & ~a[k][:, 0]).sum() for k in episodes))
     lost = int(sum((a[k][:, 0] & ~b[k][:, 0]).sum() for k in episodes))
-    categories = {}
-    for category in sorted({e["scene_category"] for e in episodes.values()}):
-        keys = [k for k, e in episodes.items() if e["scene_category"] == category]
-        categories[category] = [100.0 * np.mean([x[k][:, 0].mean() for k in keys]) for x in (a, b)]
+    a_categories, b_categories = category_sr(a, a_runs[0]), category_sr(b, a_runs[0])
+    categories = {c: [a_categories[c], b_categories[c]] for c in a_categories}
     return {
         "rule": rule.name, "episodes": len(episodes), "routes": len(routes), "runs": len(a_runs),
         "SR": observed[0].tolist(), "ceiling": observed[1].tolist(),

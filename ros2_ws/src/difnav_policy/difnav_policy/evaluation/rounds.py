@@ -27,7 +27,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .compare import OWN_RULE, check_paired, compare, outcomes
+from .compare import OWN_RULE, category_sr, check_paired, compare, outcomes, route_totals
 from .stop_rules import StopRule, load_traces
 
 
@@ -36,15 +36,7 @@ def route_intervals(runs: Sequence[list[dict]], rule: StopRule = OWN_RULE, resam
     """SR and ceiling of one checkpoint's runs as [point, low, high], the interval a bootstrap over
     routes (a route's instructions and runs resampled together)."""
     check_paired(runs, runs)
-    table = outcomes(runs, rule)
-    route_of = {str(e["episode_id"]): str(e["trajectory_id"]) for e in runs[0]}
-    routes = sorted(set(route_of.values()))
-    index = {r: i for i, r in enumerate(routes)}
-    sums = np.zeros((len(routes), 2))
-    trials = np.zeros(len(routes))
-    for key, done in table.items():
-        sums[index[route_of[key]]] += done.sum(axis=0)
-        trials[index[route_of[key]]] += done.shape[0]
+    routes, sums, trials = route_totals(outcomes(runs, rule), runs[0])
     draws = np.random.default_rng(seed).integers(0, len(routes), size=(resamples, len(routes)))
     boot = 100.0 * sums[draws].sum(axis=1) / trials[draws].sum(axis=1)[:, None]  # [R, 2]
     point = 100.0 * sums.sum(axis=0) / trials.sum()
@@ -67,15 +59,12 @@ def rounds_table(rounds: Sequence[tuple[str, Sequence[list[dict]]]], resamples: 
             raise ValueError(f"round {name} against round {names[0]}: {error}") from None
     rows = []
     for i, (name, runs) in enumerate(rounds):
-        row = {"round": name, **route_intervals(runs, resamples=resamples)}
+        row = {"round": name, **route_intervals(runs, resamples=resamples),
+               "per_category": category_sr(outcomes(runs), runs[0])}
         if i:
             step = compare(rounds[i - 1][1], runs, resamples=resamples)
             row["against_previous"] = {k: step[k] for k in ("SR_delta", "SR_delta_interval", "routes_better",
                                                            "routes_worse", "routes_tied", "sign_test_p")}
-            row["per_category"] = {c: v[1] for c, v in step["per_category"].items()}
-        else:
-            first = compare(runs, rounds[1][1], resamples=1)
-            row["per_category"] = {c: v[0] for c, v in first["per_category"].items()}
         rows.append(row)
     overall = compare(rounds[0][1], rounds[-1][1], resamples=resamples)
     episodes = rounds[0][1][0]
