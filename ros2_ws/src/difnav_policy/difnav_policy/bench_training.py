@@ -1,13 +1,20 @@
 """Training throughput with cached features: samples per second of one optimiser step.
 
-python -m difnav_policy.bench_training [--config PATH|cpu|paper] [--batch-size 64] [--threads 2]
+python -m difnav_policy.bench_training [--config PATH|CKPT.pt|cpu|paper] [--batch-size 64] [--threads 2]
     [--repeats 10] [--reference] [--no-breakdown] [--clock wall|cpu]
+    [--freeze-depth-cnn] [--train-only MODULE...]
 
 A step is what `train` does per batch once the frozen features are cached: the state encoder
 (with the trainable depth CNN) over the current and 3 past panoramas, the diffusion and distance
 losses, backward, AdamW and the EMA update. The batch is random features of the config's shapes
 (throughput does not depend on their values; every past slot is valid, the most expensive
 case). Not timed: gathering the batch from the feature tables, the learning-rate schedule, logging.
+
+--freeze-depth-cnn and --train-only time the step of the DAgger recipes (`train` with the same
+options): the depth views come as the frozen CNN's features, the modules left out stay fixed (in
+eval mode), and L_dist leaves the step when it would train nothing (`trains_distance`). A
+checkpoint as --config gives its config (e.g. R1's stop encoder); its weights do not change the
+time, so the policy is built from random weights either way.
 
 --reference also times the implementation before the training-speed work (the per-parameter
 AdamW and EMA loops, the panorama gather even when every slot is valid, glibc's default heap
@@ -36,20 +43,26 @@ from .model.encoders import MINILM_DIM
 from .model.policy import DifNavPolicy
 from .model.state_encoder import StateEncoder
 from .resources import package_share_file
-from .training.train import EMA_POWER, keep_freed_memory, load_config, make_optimizer
+from .checkpoint import read_checkpoint_config
+from .training.train import (EMA_POWER, freeze_all_but, frozen_depth_cnn, keep_freed_memory, load_config,
+                             make_optimizer, trains_distance)
 
 INSTRUCTION_TOKENS = 40  # typical procedural instruction length in MiniLM tokens
 
 
-def random_batch(policy: DifNavPolicy, batch_size: int, generator: torch.Generator) -> dict[str, torch.Tensor]:
+def random_batch(policy: DifNavPolicy, batch_size: int, generator: torch.Generator,
+                 depth_features: bool = False) -> dict[str, torch.Tensor]:
+    """depth_features: the depth views as the depth CNN's features (a frozen CNN's cached
+    encoding), not as images."""
     cfg = policy.config
     slots, views = 1 + cfg.effective_history_len, cfg.num_views
     rgb_dim = policy.state_encoder.rgb_proj.linear.in_features
     size = cfg.depth_input_size
     rand = lambda *shape: torch.rand(*shape, generator=generator)  # noqa: E731
+    depth_shape = (policy.state_encoder.depth_cnn.out_dim,) if depth_features else (1, size, size)
     return {
         "pano_rgb": rand(batch_size, slots, views, rgb_dim),
-        "pano_depth": rand(batch_size, slots, views, 1, size, size),
+        "pano_depth": rand(batch_size, slots, views, *depth_shape),
         "history_mask": torch.ones(batch_size, slots - 1, dtype=torch.bool),
         "history_geometry": rand(batch_size, slots - 1, HISTORY_GEOMETRY_DIM),
         "progress": rand(batch_size, PROGRESS_DIM), "goal": rand(batch_size, GOAL_DIM),
@@ -92,9 +105,10 @@ def make_step(policy: DifNavPolicy, batch: dict[str, torch.Tensor], generator: t
     else:
         optimizer = make_optimizer(trainable, 1e-4, 1e-6)
     ema = EMAModel(trainable, power=EMA_POWER, use_ema_warmup=True, foreach=not reference)
+    distance = trains_distance(policy)
 
     def step() -> torch.Tensor:
-        loss = policy.compute_loss(batch, generator=generator)["loss"]
+        loss = policy.compute_loss(batch, generator=generator, distance=distance)["loss"]
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
@@ -171,19 +185,27 @@ class Bench:
     """One policy, batch and step of the config, built once and timed as often as asked."""
 
     def __init__(self, config_spec: str | None, batch_size: int, threads: int, clock_kind: str,
-                 reference: bool):
+                 reference: bool, freeze_depth_cnn: bool = False, train_only: list[str] | None = None):
         torch.set_num_threads(threads)
         if reference:
             use_reference_implementation()
         else:
             keep_freed_memory()
-        config = load_config(config_spec or package_share_file("config/bundled.json"))
+        spec = config_spec or package_share_file("config/bundled.json")
+        config = read_checkpoint_config(spec) if str(spec).endswith(".pt") else load_config(spec)
         torch.manual_seed(0)
         self.batch_size = batch_size
         self.policy = DifNavPolicy(config).train()
         self.policy.fit_action_stats(torch.tensor([[[-0.6, -0.6]], [[0.6, 0.6]]]))
+        # Random weights time the same as trained ones, hence trained=True for the checks.
+        if freeze_depth_cnn:
+            if self.policy.stop_encoder is not None:  # as train's warm start branches it off
+                self.policy.stop_encoder.load_state_dict(self.policy.state_encoder.state_dict())
+            frozen_depth_cnn(self.policy, trained=True, packed=True)
+        for module in freeze_all_but(self.policy, train_only, trained=True):
+            module.eval()
         generator = torch.Generator().manual_seed(0)
-        batch = random_batch(self.policy, batch_size, generator)
+        batch = random_batch(self.policy, batch_size, generator, depth_features=freeze_depth_cnn)
         self.step, self.optimizer = make_step(self.policy, batch, generator, reference=reference)
         self.clock = _clock(clock_kind)
 
@@ -202,13 +224,22 @@ def _reference_in_child(args) -> float:
            "--no-breakdown", "--implementation", "reference", "--json"]
     if args.config:
         cmd += ["--config", args.config]
+    if args.freeze_depth_cnn:
+        cmd.append("--freeze-depth-cnn")
+    if args.train_only:
+        cmd += ["--train-only", *args.train_only]
     out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
     return float(json.loads(out.strip().splitlines()[-1])["seconds"])
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m difnav_policy.bench_training", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--config", default=None, help="cpu | paper | a DifNavConfig JSON (default config/bundled.json)")
+    parser.add_argument("--config", default=None,
+                        help="cpu | paper | a DifNavConfig JSON | a checkpoint's config (.pt) (default config/bundled.json)")
+    parser.add_argument("--freeze-depth-cnn", action="store_true",
+                        help="time train --freeze-depth-cnn: the depth views as the frozen CNN's cached features")
+    parser.add_argument("--train-only", nargs="+", default=None, metavar="MODULE",
+                        help="time train --train-only MODULE...: every other top-level module fixed")
     parser.add_argument("--batch-size", type=int, default=64)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=10, help="timed steps per measurement (median)")
@@ -225,7 +256,8 @@ def main(argv=None) -> int:
     parser.add_argument("--json", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
 
-    bench = Bench(args.config, args.batch_size, args.threads, args.clock, args.implementation == "reference")
+    bench = Bench(args.config, args.batch_size, args.threads, args.clock, args.implementation == "reference",
+                  args.freeze_depth_cnn, args.train_only)
     ours, theirs = [], []
     for _ in range(max(1, args.rounds) if args.reference else 1):
         if args.reference and args.implementation == "optimised":
@@ -236,7 +268,10 @@ def main(argv=None) -> int:
         print(json.dumps({"seconds": seconds, "samples_per_s": args.batch_size / seconds}))
         return 0
     unit = "CPU ms" if args.clock == "cpu" else "ms"
-    print(f"{args.config or 'bundled.json'}: batch {args.batch_size}, {args.threads} threads: "
+    step = ("cached depth features" if args.freeze_depth_cnn else "depth images through the trained CNN") + \
+        (f", training only {' '.join(args.train_only)}" if args.train_only else "") + \
+        ("" if trains_distance(bench.policy) else ", no L_dist (it would train nothing)")
+    print(f"{args.config or 'bundled.json'} ({step}): batch {args.batch_size}, {args.threads} threads: "
           f"{seconds * 1000:.0f} {unit} per step, {args.batch_size / seconds:.0f} samples/s ({args.implementation})")
     if theirs:
         ref = statistics.median(theirs)

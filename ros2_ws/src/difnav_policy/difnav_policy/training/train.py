@@ -147,16 +147,20 @@ def load_training_data(policy: DifNavPolicy, bag_dirs: Sequence[str | os.PathLik
 # Training
 
 
+def trains_distance(policy: DifNavPolicy) -> bool:
+    """Whether L_dist trains anything: a fixed distance head on a fixed encoder (e.g. R1's frozen
+    stop_encoder) would cost a whole state-encoder pass per step for a loss that trains nothing."""
+    reads = policy.stop_encoder if policy.stop_encoder is not None else policy.state_encoder
+    return any(p.requires_grad for m in (policy.distance_head, reads) for p in m.parameters())
+
+
 class _LossModule(nn.Module):
     """forward() = policy.compute_loss, so DistributedDataParallel sees the loss computation."""
 
     def __init__(self, policy: DifNavPolicy):
         super().__init__()
         self.policy = policy
-        # A fixed distance head on a fixed encoder (e.g. R1's frozen stop_encoder) would cost a
-        # whole state-encoder pass per step for a loss that trains nothing.
-        reads = policy.stop_encoder if policy.stop_encoder is not None else policy.state_encoder
-        self.distance = any(p.requires_grad for m in (policy.distance_head, reads) for p in m.parameters())
+        self.distance = trains_distance(policy)
 
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         return self.policy.compute_loss(batch, distance=self.distance)
