@@ -41,12 +41,7 @@ r1_rollouts="$out/bags/r1_a $out/bags/r1_b"
   --checkpoint-every 250 --val-every 1000 --resume --out $out/r2.pt
 
 for part in holdout val_seen val_unseen; do
-  [ $part = holdout ] && split=train || split=$part
-  for seed in 0 1; do
-    trace $out/r2.pt $out/${part}_r2_s$seed $seed $r1dir/${part}_ids.txt --split $split
-  done
-  python -m difnav_policy.evaluation.stop_rules $out/${part}_r2_s0/stop_traces.json \
-    $out/${part}_r2_s1/stop_traces.json --out $out/stop_rules_${part}_r2 | tail -4
+  traced $out/r2.pt $out $part r2 $r1dir/${part}_ids.txt
   for base in r1 e7; do
     python -m difnav_policy.evaluation.compare --a $r1dir/${part}_${base}_s0/stop_traces.json \
       $r1dir/${part}_${base}_s1/stop_traces.json --b $out/${part}_r2_s0/stop_traces.json \

@@ -1,7 +1,8 @@
 # Shared by the stop and DAgger recipes (scripts/recipe_stop_*.sh, recipe_dagger_*.sh); source it, do not run it.
 # Sets the environment and $bundle (E7, see below) and defines: rollouts (in-process collection on data/big train),
 # never_stop (DAgger rollouts of a checkpoint), features (the feature cache of bag directories), trace (a never-stop traced evaluation of
-# held-out episodes, two halves side by side, merged into DIR/stop_traces.json).
+# held-out episodes, two halves side by side, merged into DIR/stop_traces.json), traced (a checkpoint's traces with sampler
+# seeds 0 and 1 on one part, and their stop-rule replay).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 . ./env.sh >/dev/null
@@ -47,4 +48,17 @@ a, b = (json.load(open(f"{sys.argv[1]}/{half}/stop_traces.json")) for half in "a
 a["episodes"] += b["episodes"]
 json.dump(a, open(f"{sys.argv[1]}/stop_traces.json", "w"))
 PY
+}
+
+# traced CKPT OUT PART NAME IDS: never-stop traces of CKPT on PART (holdout: the held-out training
+# routes; val_seen, val_unseen) with sampler seeds 0 and 1 in OUT/PART_NAME_s0, _s1, and every stop
+# rule replayed on both in OUT/stop_rules_PART_NAME
+traced() {
+  local ckpt=$1 out=$2 part=$3 name=$4 ids=$5 split=$3
+  [ $part = holdout ] && split=train
+  for seed in 0 1; do
+    trace $ckpt $out/${part}_${name}_s$seed $seed $ids --split $split
+  done
+  python -m difnav_policy.evaluation.stop_rules $out/${part}_${name}_s0/stop_traces.json \
+    $out/${part}_${name}_s1/stop_traces.json --out $out/stop_rules_${part}_${name} | tail -4
 }
