@@ -11,7 +11,8 @@
 #   the waypoint head) reaches about 95 % when it knows where the goal is; its SR whether the stop
 #   does.
 # Each is traced (never-stop, two sampler seeds) on the 27 held-out training routes and compared
-# route by route with R1; J1 then also on val_seen and val_unseen.
+# route by route with R1; PG1 then also on val_seen and val_unseen (does the control carry to
+# scenes never seen?). J1, not chosen on the held-out routes, was not measured on them.
 # Needs rounds 1 and 2 (runs/s11, runs/s12: scripts/recipe_dagger_own_rollouts.sh, then
 # scripts/recipe_dagger_round2.sh). About 2 hours on 2 cores; every step skips what is done and
 # the trainings resume.
@@ -62,5 +63,5 @@ joint j1 3000 1000
 measured j1 holdout
 joint pg1 1500 500 privileged_goal=true
 measured pg1 holdout
-measured j1 val_seen
-measured j1 val_unseen
+measured pg1 val_seen
+measured pg1 val_unseen
