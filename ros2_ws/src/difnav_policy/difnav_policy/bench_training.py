@@ -38,12 +38,12 @@ from typing import Callable
 
 import torch
 
+from .checkpoint import read_checkpoint_config
 from .history import GOAL_DIM, HISTORY_GEOMETRY_DIM, PROGRESS_DIM
 from .model.encoders import MINILM_DIM
 from .model.policy import DifNavPolicy
 from .model.state_encoder import StateEncoder
 from .resources import package_share_file
-from .checkpoint import read_checkpoint_config
 from .training.train import (EMA_POWER, freeze_all_but, frozen_depth_cnn, keep_freed_memory, load_config,
                              make_optimizer, trains_distance)
 
@@ -256,8 +256,11 @@ def main(argv=None) -> int:
     parser.add_argument("--json", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
 
-    bench = Bench(args.config, args.batch_size, args.threads, args.clock, args.implementation == "reference",
-                  args.freeze_depth_cnn, args.train_only)
+    try:
+        bench = Bench(args.config, args.batch_size, args.threads, args.clock, args.implementation == "reference",
+                      args.freeze_depth_cnn, args.train_only)
+    except (ValueError, FileNotFoundError) as err:
+        parser.error(str(err))
     ours, theirs = [], []
     for _ in range(max(1, args.rounds) if args.reference else 1):
         if args.reference and args.implementation == "optimised":

@@ -48,3 +48,12 @@ def test_bench_training_times_the_recipes_step(capsys, tmp_path):
     bench.seconds(1)
     assert all(p.grad is None for p in bench.policy.action_head.parameters())
     assert any(p.grad is not None for p in bench.policy.state_encoder.parameters())
+
+
+def test_bench_training_refuses_a_module_the_policy_lacks(capsys):
+    import pytest
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--batch-size", "2", "--repeats", "1", "--threads", "1", "--train-only", "no_such_head"])
+    assert exit_info.value.code == 2
+    assert "the policy has no ['no_such_head']" in capsys.readouterr().err
