@@ -10,11 +10,14 @@
 #   learnt fast; the session's time). Its ceiling says whether the motion stack (control, labels,
 #   the waypoint head) reaches about 95 % when it knows where the goal is; its SR whether the stop
 #   does.
+# - G1 = R1's own recipe (E7's frozen stop kept) with the auxiliary goal target weighted 4x
+#   (goal_auxiliary_weight 2.0 instead of 0.5), 1000 steps: does more pressure to locate the goal
+#   on S_t, the gap PG1 points at, move the motion?
 # Each is traced (never-stop, two sampler seeds) on the 27 held-out training routes and compared
 # route by route with R1; PG1 then also on val_seen and val_unseen (does the control carry to
 # scenes never seen?). J1, not chosen on the held-out routes, was not measured on them.
 # Needs rounds 1 and 2 (runs/s11, runs/s12: scripts/recipe_dagger_own_rollouts.sh, then
-# scripts/recipe_dagger_round2.sh). About 2 hours on 2 cores; every step skips what is done and
+# scripts/recipe_dagger_round2.sh). About 2.5 hours on 2 cores; every step skips what is done and
 # the trainings resume.
 #   scripts/recipe_joint_stop.sh [OUT] [ROUND1] [ROUND2] [S8] [S9]
 #   (defaults runs/s13, runs/s11, runs/s12, runs/s8, runs/s9)
@@ -65,3 +68,9 @@ joint pg1 1500 500 privileged_goal=true
 measured pg1 holdout
 measured pg1 val_seen
 measured pg1 val_unseen
+[ -f $out/g1.log.json ] || OMP_NUM_THREADS=2 ros2 run difnav_policy train --bags $demos $rollouts \
+  --val-bags $s8/bags/expert_holdout $r1dir/bags/expert_holdout \
+  --init $r1 --set goal_auxiliary_weight=2.0 --train-only state_encoder action_head goal_head \
+  --freeze-depth-cnn --feature-dtype float16 --steps 1000 --batch-size 64 --lr 2e-4 --num-threads 2 \
+  --checkpoint-every 250 --val-every 500 --resume --out $out/g1.pt
+measured g1 holdout
