@@ -42,9 +42,9 @@ def decision_signals(policy, packed: PackedSamples, batch_size: int = 256,
     starts = range(0, len(packed), batch_size)
     for start in tqdm(starts, desc="stop signals", unit="batch", disable=not progress):
         batch = packed.batch(torch.arange(start, min(start + batch_size, len(packed))))
-        s = policy.state(batch)
-        metres, score, stop = policy.distance_head.decide(policy.stop_logit(batch, s))
-        goal = policy._goal_distance(s)
+        encoded = policy.state_encoder.encode(policy._to_device(batch))
+        metres, score, stop = policy.distance_head.decide(policy.stop_logit(batch, encoded.state))
+        goal = policy.goal_distance(encoded)
         out["stop_score"].append(score.cpu().numpy())
         out["predicted_distance_m"].append(metres.cpu().numpy())
         out["goal_distance_m"].append(np.full(len(score), np.nan) if goal is None else goal.cpu().numpy())

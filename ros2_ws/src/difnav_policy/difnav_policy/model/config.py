@@ -15,6 +15,7 @@ STOP_MODES = ("distance", "classification", "weighted_classification", "within_r
 SAMPLE_SELECTIONS = ("medoid", "first", "random")
 SCHEDULERS = ("ddpm", "ddim")
 RGB_NORMALISATIONS = ("efficientnet_lite", "imagenet")
+GOAL_HEAD_KINDS = ("mlp", "view_pointer")
 # Removed field that older checkpoints still store, always as {}; from_dict drops it.
 LEGACY_EMPTY_KEY = "extra"
 
@@ -149,7 +150,11 @@ class DifNavConfig:
             the instruction; every sample carries this target, while the waypoint loss needs
             the instruction only at first decisions and turns. 0 (default): no goal head, the
             paper's model. Inference never uses the head.
-        goal_mlp: Hidden widths of the goal head's ReLU MLP from S_t to (cos, sin, distance).
+        goal_mlp: Hidden widths of the goal head's ReLU MLP from S_t to (cos, sin, distance)
+            (per view for the view pointer).
+        goal_head_kind: "mlp" (default): the goal head reads S_t alone. "view_pointer": it
+            chooses the view the goal lies in, each current view token attending to the
+            instruction, and reads the offset and distance from that view (model/goal_head.py).
     """
 
     # Observation (what a checkpoint expects from the simulator or robot).
@@ -221,6 +226,7 @@ class DifNavConfig:
     # Auxiliary goal head (training only; not in the paper).
     goal_auxiliary_weight: float = 0.0
     goal_mlp: tuple[int, ...] = (64,)
+    goal_head_kind: str = "mlp"
 
     def __post_init__(self) -> None:
         self.rgb_hw = tuple(int(x) for x in self.rgb_hw)
@@ -241,6 +247,7 @@ class DifNavConfig:
             "sample_selection": SAMPLE_SELECTIONS,
             "scheduler": SCHEDULERS,
             "rgb_normalisation": RGB_NORMALISATIONS,
+            "goal_head_kind": GOAL_HEAD_KINDS,
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:

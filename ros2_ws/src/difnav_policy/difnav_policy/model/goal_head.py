@@ -1,4 +1,4 @@
-"""Auxiliary goal predictor g(S_t): where the goal lies, from the state alone (not in the paper).
+"""Auxiliary goal predictors: where the goal lies in the agent frame (not in the paper).
 
 Training only. An MLP on S_t predicts the goal's bearing in the agent frame as a unit vector
 (cos, sin) and its straight-line distance / goal_scale. The goal is not observed at test time,
@@ -7,6 +7,20 @@ the history; the loss gives every sample a grounding target, while the waypoint 
 the instruction only at the few decisions where the route is not obvious from the images
 (first decisions, turns). The diffusion head reads the same S_t, so what the state learns here
 is available to the waypoints without a change to the paper's inference path.
+
+Two forms (config.goal_head_kind):
+- "mlp" (GoalHead): an MLP on S_t alone.
+- "view_pointer" (GoalPointerHead): the goal's bearing as a choice among the panorama's views.
+  Each current view token (after the cross-modal layers), with S_t added, attends to the
+  instruction tokens, and an MLP per view gives a logit, a bearing offset within the view and
+  the goal's distance as seen in that view. The prediction is the softmax-weighted mean over
+  views. Trained with cross-entropy on the view nearest the true bearing, the offset and
+  distance of that view, and the mean distance. Why: the cached view features tell the named
+  objects apart (docs/probe_views.md) while S_t, one pooled vector, does not locate the goal on
+  new routes (docs/diagnosis.md, item 30); a pointer asks each view "is the instruction's
+  goal here?", the form in which the views hold the answer.
+
+Both take the state encoder's EncodedState and return the same [B, 3] prediction.
 
 Input batch key "goal": [B, 3] = (forward, left, distance) / GOAL_SCALE_M in the agent frame
 (history.goal_vector). The bearing term is left out where the goal is closer than
@@ -20,11 +34,21 @@ import math
 import torch
 import torch.nn as nn
 
+import torch.nn.functional as F
+
 from ..history import GOAL_SCALE_M
 from .config import DifNavConfig
 from .distance_head import mlp
+from .state_encoder import EncodedState
 
 MIN_BEARING_DISTANCE_M = 0.5
+
+
+def build_goal_head(config: DifNavConfig) -> "GoalHead | GoalPointerHead | None":
+    """The config's goal head; None at goal_auxiliary_weight 0 (the paper's model)."""
+    if config.goal_auxiliary_weight <= 0:
+        return None
+    return GoalPointerHead(config) if config.goal_head_kind == "view_pointer" else GoalHead(config)
 
 
 class GoalHead(nn.Module):
@@ -32,9 +56,9 @@ class GoalHead(nn.Module):
         super().__init__()
         self.net = mlp((config.hidden_size, *config.goal_mlp, 3))
 
-    def forward(self, state: torch.Tensor) -> torch.Tensor:
+    def forward(self, encoded: EncodedState) -> torch.Tensor:
         """[B, 3]: (cos, sin) of the predicted bearing (not normalised) and distance / GOAL_SCALE_M."""
-        return self.net(state)
+        return self.net(encoded.state)
 
     @staticmethod
     def targets(goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -49,7 +73,8 @@ class GoalHead(nn.Module):
         weight = (norm * GOAL_SCALE_M >= MIN_BEARING_DISTANCE_M).float()
         return bearing, goal[:, 2].clamp(0.0, 1.0), weight
 
-    def loss(self, prediction: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+    def loss(self, encoded: EncodedState, goal: torch.Tensor) -> torch.Tensor:
+        prediction = self(encoded)
         bearing, distance, weight = self.targets(goal)
         bearing_err = ((prediction[:, :2] - bearing) ** 2).sum(dim=1)
         bearing_loss = (bearing_err * weight).sum() / weight.sum().clamp_min(1.0)
@@ -64,3 +89,51 @@ class GoalHead(nn.Module):
         truth = torch.atan2(bearing[:, 1], bearing[:, 0])
         diff = torch.remainder(predicted - truth + math.pi, 2 * math.pi) - math.pi
         return torch.where(weight > 0, diff.abs().rad2deg(), torch.full_like(diff, math.nan))
+
+
+def _wrap(angle: torch.Tensor) -> torch.Tensor:
+    return torch.remainder(angle + math.pi, 2 * math.pi) - math.pi
+
+
+class GoalPointerHead(nn.Module):
+    """The goal as a pointer over the current panorama's views (goal_head_kind "view_pointer")."""
+
+    bearing_error_deg = staticmethod(GoalHead.bearing_error_deg)
+
+    def __init__(self, config: DifNavConfig):
+        super().__init__()
+        d = config.hidden_size
+        self.state_proj = nn.Linear(d, d)
+        self.norm_q = nn.LayerNorm(d)
+        self.norm_kv = nn.LayerNorm(d)
+        self.attend = nn.MultiheadAttention(d, config.num_heads, dropout=config.dropout, batch_first=True)
+        self.per_view = mlp((d, *config.goal_mlp, 3))
+
+    def views(self, encoded: EncodedState) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Per view [B, V]: the logit that the goal lies in it, its bearing [rad] and distance / GOAL_SCALE_M."""
+        query = encoded.panorama + self.state_proj(encoded.state)[:, None]
+        kv = self.norm_kv(encoded.instruction)
+        attn, _ = self.attend(self.norm_q(query), kv, kv, key_padding_mask=encoded.instruction_pad,
+                              need_weights=False)
+        out = self.per_view(query + attn)
+        half_view = math.pi / encoded.headings.shape[1]
+        bearing = encoded.headings.float() + half_view * torch.tanh(out[..., 1])
+        return out[..., 0], bearing, torch.sigmoid(out[..., 2])
+
+    def forward(self, encoded: EncodedState) -> torch.Tensor:
+        logits, bearing, distance = self.views(encoded)
+        p = logits.softmax(dim=-1)
+        return torch.stack([(p * bearing.cos()).sum(-1), (p * bearing.sin()).sum(-1), (p * distance).sum(-1)], dim=-1)
+
+    def loss(self, encoded: EncodedState, goal: torch.Tensor) -> torch.Tensor:
+        unit, distance, weight = GoalHead.targets(goal)
+        logits, bearing, view_distance = self.views(encoded)
+        truth = torch.atan2(unit[:, 1], unit[:, 0])
+        nearest = _wrap(encoded.headings.float() - truth[:, None]).abs().argmin(dim=1)
+        rows = torch.arange(goal.shape[0], device=goal.device)
+        choice = F.cross_entropy(logits, nearest, reduction="none")
+        offset = _wrap(bearing[rows, nearest] - truth) ** 2
+        pointed = ((choice + offset) * weight).sum() / weight.sum().clamp_min(1.0)
+        mean_distance = (logits.softmax(dim=-1) * view_distance).sum(-1)
+        distance_loss = ((view_distance[rows, nearest] - distance) ** 2 + (mean_distance - distance) ** 2).mean()
+        return pointed + distance_loss

@@ -26,9 +26,9 @@ from .encoders import (
     preprocess_depth,
 )
 from ..history import GOAL_SCALE_M
-from .goal_head import GoalHead
+from .goal_head import build_goal_head
 from .regression_head import RegressionHead
-from .state_encoder import StateEncoder
+from .state_encoder import EncodedState, StateEncoder
 
 # Frozen encoders are shared by every policy in the process with the same settings: they never
 # change, and loading MiniLM takes seconds.
@@ -72,7 +72,7 @@ class DifNavPolicy(nn.Module):
         # Not in the paper (config.stop_encoder): the distance head's own state encoder.
         self.stop_encoder = StateEncoder(config, rgb_dim, depth_dim) if config.stop_encoder else None
         # Training-only auxiliary head; absent (and so not in the state_dict) at weight 0.
-        self.goal_head = GoalHead(config) if config.goal_auxiliary_weight > 0 else None
+        self.goal_head = build_goal_head(config)
         spacing = 1.1 * config.waypoint_spacing
         self.register_buffer("action_min", torch.full((config.horizon, 2), -spacing))
         self.register_buffer("action_max", torch.full((config.horizon, 2), spacing))
@@ -188,7 +188,8 @@ class DifNavPolicy(nn.Module):
             if key not in batch:
                 raise ValueError(f"compute_loss batch lacks {key!r}")
         batch = self._to_device(batch)
-        s = self.state_encoder(batch)
+        encoded = self.state_encoder.encode(batch)
+        s = encoded.state
         action = batch["action"].float()
         if action.shape[1:] != (self.config.horizon, 2):
             raise ValueError(f"action must be [B, {self.config.horizon}, 2], got {tuple(action.shape)}")
@@ -205,7 +206,7 @@ class DifNavPolicy(nn.Module):
         if self.goal_head is not None:
             if "goal" not in batch:
                 raise ValueError("goal_auxiliary_weight > 0 needs the batch's goal [B, 3] (from the episode records)")
-            goal_loss = self.goal_head.loss(self.goal_head(s), batch["goal"])
+            goal_loss = self.goal_head.loss(encoded, batch["goal"])
             loss = loss + self.config.goal_auxiliary_weight * goal_loss
             out["goal"] = goal_loss.detach()
         return {"loss": loss, **out}
@@ -217,34 +218,36 @@ class DifNavPolicy(nn.Module):
         was_training = self.training
         self.eval()
         try:
-            s = self.state(batch)
+            encoded = self.state_encoder.encode(self._to_device(batch))
+            s = encoded.state
             if isinstance(self.action_head, DiscreteActionHead):
-                return self._act_discrete(batch, s, n)
+                return self._act_discrete(batch, encoded, n)
             samples_norm = self.action_head.sample(s, n, generator=generator)
             samples = self.unnormalise_action(samples_norm)
             idx = select_sample(samples, self.config.sample_selection, generator=generator)
             chosen = samples[torch.arange(samples.shape[0], device=samples.device), idx]
             metres, score, stop = self.distance_head.decide(self.stop_logit(batch, s))
-            goal_distance = self._goal_distance(s)
+            goal_distance = self.goal_distance(encoded)
         finally:
             self.train(was_training)
         return ActOutput(samples, chosen, metres, stop, score, float(self.distance_head.threshold),
                          goal_distance=goal_distance)
 
-    def _goal_distance(self, s: torch.Tensor) -> torch.Tensor | None:
+    def goal_distance(self, encoded: EncodedState) -> torch.Tensor | None:
         """The auxiliary goal head's straight-line distance [m], reported for stop diagnosis."""
         if self.goal_head is None:
             return None
-        return self.goal_head(s)[:, 2].clamp(0.0, 1.0) * GOAL_SCALE_M
+        return self.goal_head(encoded)[:, 2].clamp(0.0, 1.0) * GOAL_SCALE_M
 
-    def _act_discrete(self, batch: dict[str, torch.Tensor], s: torch.Tensor, n: int) -> ActOutput:
+    def _act_discrete(self, batch: dict[str, torch.Tensor], encoded: EncodedState, n: int) -> ActOutput:
         """The classifier's action; STOP ends the episode (as CMA), the distance head only
         reports. The one action fills every sample slot."""
+        s = encoded.state
         actions, offset, turn, margin = self.action_head.act(s)
         chosen = offset[:, None]
         metres, _, _ = self.distance_head.decide(self.stop_logit(batch, s))
         return ActOutput(chosen[:, None].expand(-1, n, -1, -1).contiguous(), chosen, metres,
-                         actions == STOP, margin, 0.0, turn, self._goal_distance(s))
+                         actions == STOP, margin, 0.0, turn, self.goal_distance(encoded))
 
     def train(self, mode: bool = True) -> "DifNavPolicy":
         if mode and isinstance(self.action_head, DiffusionHead):

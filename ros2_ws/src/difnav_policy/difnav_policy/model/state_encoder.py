@@ -19,6 +19,8 @@ encoded without gradient during training.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 import torch.nn as nn
 
@@ -78,6 +80,18 @@ class CrossModalLayer(nn.Module):
         pad = torch.cat([torch.zeros_like(pano[..., 0], dtype=torch.bool), traj_pad], dim=1)
         x = self.self_layer(x, src_key_padding_mask=pad)
         return x[:, : pano.shape[1]], x[:, pano.shape[1]:]
+
+
+@dataclass
+class EncodedState:
+    """What the state encoder computed for one batch: S_t, and the tokens it was read from
+    (for heads that look at the views or the words themselves, e.g. the goal pointer)."""
+
+    state: torch.Tensor  # [B, D] S_t
+    panorama: torch.Tensor  # [B, V, D] the current panorama's view tokens after the cross-modal layers
+    headings: torch.Tensor  # [B, V] their headings relative to the agent's +x [rad], left positive
+    instruction: torch.Tensor  # [B, L, D] W_hat
+    instruction_pad: torch.Tensor  # [B, L] True where a token is padding
 
 
 class StateEncoder(nn.Module):
@@ -169,6 +183,10 @@ class StateEncoder(nn.Module):
 
     def forward(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         """S_t [B, D] from the feature batch (see DifNavPolicy.compute_loss for the keys)."""
+        return self.encode(batch).state
+
+    def encode(self, batch: dict[str, torch.Tensor]) -> EncodedState:
+        """S_t and the view and instruction tokens it came from."""
         rgb = batch["pano_rgb"]
         depth = batch["pano_depth"]
         b, slots = rgb.shape[:2]
@@ -212,4 +230,4 @@ class StateEncoder(nn.Module):
         instr_pad = ~batch["instr_mask"].bool()
         for layer in self.cross_layers:
             pano, traj = layer(pano, traj, traj_pad, instr, instr_pad)
-        return self.out_norm(traj[:, 0])
+        return EncodedState(self.out_norm(traj[:, 0]), pano, headings, instr, instr_pad)

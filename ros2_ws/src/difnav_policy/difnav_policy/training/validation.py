@@ -26,6 +26,7 @@ import numpy as np
 import torch
 
 from ..data.features import PackedSamples
+from ..history import GOAL_SCALE_M
 
 
 DECISION_KINDS = ("first", "turn", "straight")
@@ -70,6 +71,7 @@ class HeldOutValidation:
         was_training = policy.training
         policy.eval()
         losses, weights, angles, errors, stops, kinds, bearings, bearing_kinds = [], [], [], [], [], [], [], []
+        goal_errors = []
         generator = torch.Generator(device="cpu")
         try:
             for k, batch in enumerate(self.batches):
@@ -95,8 +97,10 @@ class HeldOutValidation:
                     errors.extend(np.abs(predicted - truth).tolist())
                 stops.extend((act.stop.cpu().numpy() == batch["stop"].numpy()).tolist())
                 if policy.goal_head is not None:
-                    predicted_goal = policy.goal_head(policy.state(batch))
+                    predicted_goal = policy.goal_head(policy.state_encoder.encode(policy._to_device(batch)))
                     bearings.extend(policy.goal_head.bearing_error_deg(predicted_goal, batch["goal"]).tolist())
+                    goal_errors.extend((GOAL_SCALE_M * (predicted_goal[:, 2].clamp(0.0, 1.0)
+                                                        - batch["goal"][:, 2].float().clamp(0.0, 1.0))).abs().tolist())
                     bearing_kinds.extend(decision_kinds(batch).tolist())
         finally:
             policy.train(was_training)
@@ -107,6 +111,7 @@ class HeldOutValidation:
                "val_stop_accuracy": float(np.mean(stops))}
         if bearings:  # the auxiliary goal head's bearing error (NaN: goal too close for a bearing)
             out["val_goal_bearing_deg"] = float(np.nanmean(bearings))
+            out["val_goal_distance_mae_m"] = float(np.mean(goal_errors))
             bearing_arr, bearing_kind_arr = np.asarray(bearings), np.asarray(bearing_kinds)
             for kind in DECISION_KINDS:
                 picked = bearing_arr[(bearing_kind_arr == kind) & np.isfinite(bearing_arr)]

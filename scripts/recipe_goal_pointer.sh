@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Session 14's experiment (2026-12-21): where the instruction's goal is, read from the views.
+# Session 13's point-goal control (PG1, 89.5 on the held-out routes) showed that the whole gap
+# in the training scenes is the goal's location, and R1's goal head (an MLP on S_t) has r 0.19
+# with the true distance on new routes. The views themselves know the objects the instructions
+# name (docs/probe_views.md, AUC 0.98), so this recipe poses the goal as a pointer over the
+# panorama's views (goal_head_kind=view_pointer, model/goal_head.py) on R1's fixed encoder and
+# compares it with R1's own goal head, teacher-forced and as a stop on R1's never-stop traces.
+# Built for a fresh machine: the data is data/big's expert and DART demonstrations (session 6's
+# commands), the held-out routes those of sessions 6-13. Every step skips what it finds done.
+#   scripts/recipe_goal_pointer.sh [OUT]     (default runs/s14)
+. "$(dirname "$0")/recipe_lib.sh"
+out=${1:-runs/s14}
+r1=ros2_ws/src/difnav_policy/checkpoints/difnav_default.pt
+mkdir -p $out
+
+# Data: the datasets, 1440 clean and 1440 DART demonstrations, the held-out routes' bags moved
+# out, the val_seen demonstrations, and their feature caches
+[ -d data/default ] || ros2 run difnav_sim make_dataset --out data/default --val-episodes-per-scene 8 --no-progress
+[ -d data/big ] || ros2 run difnav_sim make_dataset --out data/big --extra-train-routes-per-scene 120 \
+  --extra-train-scenes-per-category 2 --goals-per-start 3 --val-episodes-per-scene 8 --no-progress
+[ -f $out/bags/expert/collect_summary.json ] || rollouts --episodes 1440 --out $out/bags/expert &
+[ -f $out/bags/dart1/collect_summary.json ] || rollouts --skip 1440 --episodes 1440 --dart-noise-deg 25 \
+  --seed 1 --out $out/bags/dart1 &
+wait
+[ -f $out/holdout_ids.txt ] || python scripts/holdout_routes.py data/big data/default --out $out/holdout_ids.txt \
+  --exclude $out/bags/expert $out/bags/dart1
+[ -f $out/bags/val_seen_expert/collect_summary.json ] || python -m difnav_policy.evaluation.in_process collect \
+  --dataset data/big --split val_seen --out $out/bags/val_seen_expert
+features $out/bags/expert $out/bags/val_seen_expert &
+features $out/bags/dart1 $out/bags/expert_holdout $out/bags/dart1_holdout &
+wait
