@@ -119,6 +119,7 @@ class NavigatorAgent:
         self.goal: np.ndarray | None = None
         self._instr = None
         self.step = 0
+        self._stop_run = 0
         self.path_distance = 0.0
         self._last_position: np.ndarray | None = None
         self.invalid_depth_count = 0
@@ -141,6 +142,7 @@ class NavigatorAgent:
         self._instr = {"tokens": enc["tokens"][0], "mask": enc["mask"][0]}
         self.history.reset()
         self.step = 0
+        self._stop_run = 0
         self.path_distance = 0.0
         self._last_position = None
         self.invalid_depth_count = 0
@@ -211,10 +213,12 @@ class NavigatorAgent:
         chosen = out.chosen[0].cpu().numpy().astype(np.float64)
         first = out.samples[0, :, 0].cpu().numpy().astype(np.float64)
         turn = None if out.turn is None else float(out.turn[0])
+        # config.stop_consecutive: the stop signal must stay below its threshold for a run of decisions
+        self._stop_run = self._stop_run + 1 if bool(out.stop[0]) else 0
         return Decision(
             waypoint_world=agent_to_world(chosen[0], pose),
             samples_world=agent_to_world(first, pose),
-            stop=bool(out.stop[0]),
+            stop=self._stop_run >= self.config.stop_consecutive,
             predicted_distance=float(out.stop_score[0]),
             threshold=float(out.threshold),
             latency_s=time.perf_counter() - t0,

@@ -188,3 +188,27 @@ def test_an_episode_seed_makes_the_samples_independent_of_earlier_episodes():
 
     np.testing.assert_array_equal(first_samples(0), first_samples(3))
     assert episode_seed(5, "a") != episode_seed(5, "b") and episode_seed(5, "a") != episode_seed(6, "a")
+
+
+def test_a_goal_head_stop_fires_on_the_goal_distance_after_its_run_of_decisions():
+    torch.manual_seed(0)
+    config = DifNavConfig(num_views=V, rgb_hw=HW, depth_hw=HW, rgb_input_size=64, hidden_size=64, num_heads=4,
+                          panorama_layers=1, cross_modal_layers=1, instruction_layers=1, down_dims=(32, 64),
+                          diffusion_step_embed_dim=32, depth_input_size=16, depth_cnn_channels=(8, 16),
+                          goal_auxiliary_weight=0.5, goal_head_kind="view_pointer", stop_signal="goal_head",
+                          goal_stop_m=50.0, stop_consecutive=3)
+    agent = NavigatorAgent(DifNavPolicy(config), num_samples=2, seed=1, optimize=False)
+    for _ in range(2):  # a new episode restarts the run
+        agent.reset("Go through the doorway and stop next to the plant.")
+        stops = []
+        for step in range(4):
+            rgb, depth, headings = observation(step)
+            d = agent.decide(rgb, depth, headings, (1.0, 2.0, 0.0, 0.3))
+            # the goal head's distance (at most 10 m) is always below 50 m: the signal fires every time
+            assert d.predicted_distance == pytest.approx(d.goal_distance_m) and d.threshold == 50.0
+            stops.append(d.stop)
+        assert stops == [False, False, True, True]
+    with pytest.raises(ValueError, match="needs a goal head"):
+        DifNavConfig(stop_signal="goal_head")
+    with pytest.raises(ValueError, match="stop_consecutive"):
+        DifNavConfig(stop_consecutive=0)

@@ -16,6 +16,7 @@ SAMPLE_SELECTIONS = ("medoid", "first", "random")
 SCHEDULERS = ("ddpm", "ddim")
 RGB_NORMALISATIONS = ("efficientnet_lite", "imagenet")
 GOAL_HEAD_KINDS = ("mlp", "view_pointer")
+STOP_SIGNALS = ("distance_head", "goal_head")
 # Removed field that older checkpoints still store, always as {}; from_dict drops it.
 LEGACY_EMPTY_KEY = "extra"
 
@@ -152,6 +153,13 @@ class DifNavConfig:
             paper's model. Inference never uses the head.
         goal_mlp: Hidden widths of the goal head's ReLU MLP from S_t to (cos, sin, distance)
             (per view for the view pointer).
+        stop_signal: Not in the paper: what decides the stop. "distance_head" (default, the
+            paper's): the distance head's score against stop_threshold / stop_probability.
+            "goal_head": the goal head's straight-line distance [m] below goal_stop_m (needs
+            goal_auxiliary_weight > 0); the distance head then only reports.
+        goal_stop_m: Stop radius [m] of stop_signal "goal_head".
+        stop_consecutive: The stop fires only after its signal has been below the threshold at
+            this many decisions in a row (1: at the first; the agent counts).
         goal_head_kind: "mlp" (default): the goal head reads S_t alone. "view_pointer": it
             chooses the view the goal lies in, each current view token attending to the
             instruction, and reads the offset and distance from that view (model/goal_head.py).
@@ -227,6 +235,9 @@ class DifNavConfig:
     goal_auxiliary_weight: float = 0.0
     goal_mlp: tuple[int, ...] = (64,)
     goal_head_kind: str = "mlp"
+    stop_signal: str = "distance_head"
+    goal_stop_m: float = 2.0
+    stop_consecutive: int = 1
 
     def __post_init__(self) -> None:
         self.rgb_hw = tuple(int(x) for x in self.rgb_hw)
@@ -248,6 +259,7 @@ class DifNavConfig:
             "scheduler": SCHEDULERS,
             "rgb_normalisation": RGB_NORMALISATIONS,
             "goal_head_kind": GOAL_HEAD_KINDS,
+            "stop_signal": STOP_SIGNALS,
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
@@ -277,6 +289,11 @@ class DifNavConfig:
             raise ValueError(f"stop_radius_m must be a finite number > 0, got {self.stop_radius_m}")
         if not (self.goal_auxiliary_weight >= 0 and math.isfinite(self.goal_auxiliary_weight)):
             raise ValueError(f"goal_auxiliary_weight must be a finite number >= 0, got {self.goal_auxiliary_weight}")
+        if self.stop_signal == "goal_head" and self.goal_auxiliary_weight <= 0:
+            raise ValueError("stop_signal 'goal_head' needs a goal head (goal_auxiliary_weight > 0)")
+        if not (self.goal_stop_m > 0 and math.isfinite(self.goal_stop_m)) or self.stop_consecutive < 1:
+            raise ValueError(f"goal_stop_m must be a finite number > 0 and stop_consecutive >= 1, got "
+                             f"{self.goal_stop_m}, {self.stop_consecutive}")
         if self.history_len < 0:
             raise ValueError(f"history_len must be >= 0, got {self.history_len}")
         if self.rgb_encoder == "clip" and not self.clip_weights:

@@ -41,7 +41,7 @@ class ActOutput:
     chosen: torch.Tensor  # [B, horizon, 2] the executed sample (config.sample_selection)
     predicted_distance: torch.Tensor  # [B] metres (NaN for the classification stop modes)
     stop: torch.Tensor  # [B] bool
-    stop_score: torch.Tensor  # [B] stop when stop_score < threshold
+    stop_score: torch.Tensor  # [B] stop when stop_score < threshold (config.stop_signal's signal)
     threshold: float
     turn: torch.Tensor | None = None  # [B] heading change [rad] (discrete head; None: face the waypoint)
     goal_distance: torch.Tensor | None = None  # [B] the goal head's distance [m] (None without one)
@@ -226,12 +226,22 @@ class DifNavPolicy(nn.Module):
             samples = self.unnormalise_action(samples_norm)
             idx = select_sample(samples, self.config.sample_selection, generator=generator)
             chosen = samples[torch.arange(samples.shape[0], device=samples.device), idx]
-            metres, score, stop = self.distance_head.decide(self.stop_logit(batch, s))
-            goal_distance = self.goal_distance(encoded)
+            metres, score, stop, threshold, goal_distance = self.stop_decision(batch, encoded)
         finally:
             self.train(was_training)
-        return ActOutput(samples, chosen, metres, stop, score, float(self.distance_head.threshold),
-                         goal_distance=goal_distance)
+        return ActOutput(samples, chosen, metres, stop, score, threshold, goal_distance=goal_distance)
+
+    def stop_decision(self, batch: dict[str, torch.Tensor], encoded: EncodedState):
+        """(distance head's metres [B], stop score [B], stop [B] bool, threshold, goal head's
+        distance [B] or None) of one decision, by config.stop_signal; stop_consecutive is the
+        agent's."""
+        metres, score, stop = self.distance_head.decide(self.stop_logit(batch, encoded.state))
+        threshold = float(self.distance_head.threshold)
+        goal_distance = self.goal_distance(encoded)
+        if self.config.stop_signal == "goal_head":
+            score, threshold = goal_distance, float(self.config.goal_stop_m)
+            stop = score < threshold
+        return metres, score, stop, threshold, goal_distance
 
     def goal_distance(self, encoded: EncodedState) -> torch.Tensor | None:
         """The auxiliary goal head's straight-line distance [m], reported for stop diagnosis."""
