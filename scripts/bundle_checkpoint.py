@@ -1,6 +1,7 @@
 """Copy a trained checkpoint into the package as the bundled default, without its trainer state.
 
-    python scripts/bundle_checkpoint.py RUN_DIR/final.pt [--stop-threshold T] [--num-samples N] [--description TEXT]
+    python scripts/bundle_checkpoint.py RUN_DIR/final.pt [--stop-threshold T] [--num-samples N]
+        [--goal-stop METRES DECISIONS] [--description TEXT]
 
 The trainer state (raw weights, optimizer, scheduler, EMA) is what makes `train --resume`
 possible and is 4-5 times the model's size; the bundled copy keeps the EMA weights, config,
@@ -8,7 +9,9 @@ action stats and versions only. Writes ros2_ws/src/difnav_policy/checkpoints/dif
 --stop-threshold writes a stop threshold chosen on a held-out part of train into the config
 (`in_process eval --stop-threshold` measures one without re-bundling); --num-samples the
 diffusion samples per decision that the navigator draws by default (`--num-samples` of the
-evaluations measures them).
+evaluations measures them); --goal-stop a stop on the goal head's distance instead of the
+distance head's (config stop_signal "goal_head", goal_stop_m, stop_consecutive), chosen with
+`evaluation.stop_rules` on a held-out part of train.
 """
 
 import argparse
@@ -28,6 +31,8 @@ def main(argv=None) -> int:
                         help="the config's stop_threshold (normalised distance, stop_mode 'distance')")
     parser.add_argument("--num-samples", type=int, default=None,
                         help="the config's num_samples (samples per decision; the medoid is executed)")
+    parser.add_argument("--goal-stop", nargs=2, type=float, default=None, metavar=("METRES", "DECISIONS"),
+                        help="stop when the goal head's distance is below METRES at DECISIONS decisions in a row")
     parser.add_argument("--out", type=Path, default=TARGET, help="where to write (default: the bundled default)")
     parser.add_argument("--description", default="DifNav bundled default (trained on the procedural datasets)")
     args = parser.parse_args(argv)
@@ -48,6 +53,19 @@ def main(argv=None) -> int:
         if args.num_samples < 1:
             parser.error(f"--num-samples must be >= 1, got {args.num_samples}")
         payload["config"] = {**payload["config"], "num_samples": int(args.num_samples)}
+    if args.goal_stop is not None:
+        from difnav_policy.model.config import DifNavConfig
+
+        metres, decisions = args.goal_stop
+        config = {**payload["config"], "stop_signal": "goal_head", "goal_stop_m": metres,
+                  "stop_consecutive": int(decisions)}
+        try:
+            if decisions != int(decisions):
+                raise ValueError(f"DECISIONS must be a whole number, got {decisions}")
+            DifNavConfig.from_dict(config)
+        except ValueError as error:
+            parser.error(f"--goal-stop: {error}")
+        payload["config"] = config
     args.out.parent.mkdir(parents=True, exist_ok=True)
     torch.save(payload, args.out)
     print(f"{args.out} ({args.out.stat().st_size / 1e6:.1f} MB)")

@@ -236,6 +236,10 @@ def main(argv=None) -> int:
     if checkpoint is not None:
         policy, _ = load_checkpoint(checkpoint)
         if args.stop_threshold is not None:
+            if policy.config.stop_signal != "distance_head":
+                parser.error(f"--stop-threshold sets the distance head's threshold; this checkpoint stops on "
+                             f"its goal head (stop_signal '{policy.config.stop_signal}', goal_stop_m "
+                             f"{policy.config.goal_stop_m})")
             if policy.config.stop_mode != "distance" or not 0.0 < args.stop_threshold < 1.0:
                 parser.error("--stop-threshold needs a checkpoint with stop_mode 'distance' and a value "
                              f"in (0, 1), got {args.stop_threshold} for stop_mode '{policy.config.stop_mode}'")
