@@ -70,3 +70,21 @@ def test_runs_that_do_not_pair_are_refused(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["--a", str(tmp_path / "a.json"), "--b", str(tmp_path / "missing.json")])
     assert "missing.json" in capsys.readouterr().err
+
+
+def test_rule_b_replays_the_same_traces_with_another_stop(tmp_path, capsys):
+    """A goal head that reads 0.5 m at the second decision of every episode: replayed with a goal
+    rule, the same traces succeed everywhere the motion arrives, against the own stop's half."""
+    a = run([[True, False, True], [False, False, True]], reaches=[[True, True, True], [True, False, True]])
+    for e in a:
+        for d in e["decisions"]:
+            d["goal_distance_m"] = 0.5 if d["step"] == 1 else 6.0
+    path = tmp_path / "traces.json"
+    path.write_text(json.dumps({"options": {"never_stop": True}, "episodes": a}))
+    assert main(["--a", str(path), "--b", str(path), "--rule-b", "goal_head_m", "1.0", "1",
+                 "--resamples", "100"]) == 0
+    out = capsys.readouterr().out
+    assert "A: own rule (the checkpoint's), B: goal_head_m < 1 m" in out
+    assert "| SR | 50.0 | 83.3 | +33.3 |" in out
+    with pytest.raises(SystemExit):
+        main(["--a", str(path), "--b", str(path), "--rule-b", "nonsense", "1.0", "1"])

@@ -16,7 +16,10 @@ trials: the unit of the comparison is the route.
   tells a change of the motion from a change of the stop.
 
 `python -m difnav_policy.evaluation.compare --a A_S0.json [A_S1.json ...] --b B_S0.json
-[B_S1.json ...] [--names A B] [--out DIR]` prints the table and writes compare.md/json.
+[B_S1.json ...] [--names A B] [--rule-b SIGNAL THRESHOLD DECISIONS] [--out DIR]` prints the
+table and writes compare.md/json. --rule-b replays B with another stop rule than its own (for
+example a stop on the goal head, chosen on a held-out part of train, against the own stop on the
+same traces: --a and --b may be the same files).
 """
 
 from __future__ import annotations
@@ -78,10 +81,12 @@ def category_sr(table: dict[str, np.ndarray], episodes: Sequence[dict]) -> dict[
 
 
 def compare(a_runs: Sequence[list[dict]], b_runs: Sequence[list[dict]], rule: StopRule = OWN_RULE,
-            resamples: int = 10000, seed: int = 0) -> dict:
-    """The paired, route-level comparison of B against A (see the module docstring)."""
+            resamples: int = 10000, seed: int = 0, rule_b: StopRule | None = None) -> dict:
+    """The paired, route-level comparison of B against A (see the module docstring); B is
+    replayed with rule_b where given, else with `rule` as A."""
     check_paired(a_runs, b_runs)
-    a, b = outcomes(a_runs, rule), outcomes(b_runs, rule)
+    rule_b = rule if rule_b is None else rule_b
+    a, b = outcomes(a_runs, rule), outcomes(b_runs, rule_b)
     episodes = {str(e["episode_id"]): e for e in a_runs[0]}
     routes, a_sums, trials = route_totals(a, a_runs[0])
     per_route = np.stack([a_sums, route_totals(b, a_runs[0])[1]], axis=-1)  # [R, 2 (sr, ceiling), 2 (a, b)]
@@ -102,7 +107,7 @@ def compare(a_runs: Sequence[list[dict]], b_runs: Sequence[list[dict]], rule: St
     a_categories, b_categories = category_sr(a, a_runs[0]), category_sr(b, a_runs[0])
     categories = {c: [a_categories[c], b_categories[c]] for c in a_categories}
     return {
-        "rule": rule.name, "episodes": len(episodes), "routes": len(routes), "runs": len(a_runs),
+        "rule": rule.name if rule_b == rule else f"A: {rule.name}, B: {rule_b.name}", "episodes": len(episodes), "routes": len(routes), "runs": len(a_runs),
         "SR": observed[0].tolist(), "ceiling": observed[1].tolist(),
         "SR_delta": float(observed[0, 1] - observed[0, 0]),
         "SR_delta_interval": np.percentile(deltas[:, 0], [2.5, 97.5]).tolist(),
@@ -147,13 +152,20 @@ def main(argv=None) -> int:
                         help="stop_traces.json of the other checkpoint, the same seeds in the same order")
     parser.add_argument("--names", nargs=2, default=("A", "B"), metavar=("A", "B"))
     parser.add_argument("--resamples", type=int, default=10000, help="bootstrap resamples of the routes")
+    parser.add_argument("--rule-b", nargs=3, default=None, metavar=("SIGNAL", "THRESHOLD", "DECISIONS"),
+                        help="replay B with this stop rule (stop_rules' signals, e.g. goal_head_m 1.5 2) "
+                             "instead of its own")
     parser.add_argument("--out", type=Path, default=None, help="write compare.md and compare.json here")
     args = parser.parse_args(argv)
     if args.resamples < 1:
         parser.error("--resamples must be >= 1")
     try:
+        rule_b = None
+        if args.rule_b is not None:
+            signal, threshold, decisions = args.rule_b
+            rule_b = StopRule(signal, float(threshold), int(decisions))
         result = compare([load_traces(p) for p in args.a], [load_traces(p) for p in args.b],
-                         resamples=args.resamples)
+                         resamples=args.resamples, rule_b=rule_b)
     except (OSError, ValueError) as error:
         parser.error(str(error))
     table = markdown(result, args.names)
