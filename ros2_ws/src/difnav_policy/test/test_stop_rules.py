@@ -139,6 +139,10 @@ def test_separation_is_the_auroc_of_the_stop_score():
     tied = [episode([decision(8.0, 0.5), decision(1.0, 0.5)])]
     assert separation(tied) == pytest.approx(0.5)
     assert math.isnan(separation([episode([decision(8.0, 0.5)])]))
+    # any signal: the goal head's metres, here in the right order while the score is inverted
+    goal = [episode([decision(8.0, 0.1, 6.0), decision(1.0, 0.9, 0.5)])]
+    assert separation(goal, "goal_head_m") == pytest.approx(1.0) and separation(goal) == pytest.approx(0.0)
+    assert math.isnan(separation(inverted, "goal_head_m"))  # no goal head
 
 
 def test_calibration_tells_a_head_that_tracks_the_goal_from_one_that_does_not():

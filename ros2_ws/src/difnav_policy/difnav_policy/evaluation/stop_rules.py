@@ -158,11 +158,15 @@ def first_firing(episodes: list[dict], rule: StopRule) -> dict[str, int]:
     return counts
 
 
-def separation(episodes: list[dict]) -> float:
-    """Area under the ROC curve of the stop score for "this decision stands within the success
-    radius", over every traced decision (0.5: no better than chance; NaN with one class)."""
-    decisions = [(float(d["stop_score"]), float(d["distance_to_goal_m"]) <= float(e["success_radius_m"]))
-                 for e in episodes for d in e["decisions"]]
+def separation(episodes: list[dict], signal: str = "score") -> float:
+    """Area under the ROC curve of a signal (the stop score by default) for "this decision stands
+    within the success radius", over every traced decision (0.5: no better than chance; NaN with
+    one class or without the signal)."""
+    values = [signal_values(e["decisions"], signal) for e in episodes]
+    decisions = [(float(v), float(d["distance_to_goal_m"]) <= float(e["success_radius_m"]))
+                 for e, vs in zip(episodes, values) for d, v in zip(e["decisions"], vs)]
+    if not all(math.isfinite(v) for v, _ in decisions):
+        return math.nan
     positive = np.array([p for _, p in decisions], dtype=bool)
     n_pos, n_neg = int(positive.sum()), int((~positive).sum())
     if not n_pos or not n_neg:
@@ -292,6 +296,9 @@ def main(argv=None) -> int:
                   f"{c['median_near_m']:.2f} m within the success radius, {c['median_far_m']:.2f} m "
                   f"beyond twice it ({c['decisions']} decisions).")
     table += f"\nStop score: AUROC {separation(episodes):.2f} for a decision within the success radius."
+    goal_auroc = separation(episodes, "goal_head_m")
+    if math.isfinite(goal_auroc):
+        table += f" Goal head's distance: AUROC {goal_auroc:.2f}."
     if all(np.isfinite(signal_values(e["decisions"], "own")).all() for e in episodes):
         table += "\nOwn rule's first firing, episodes: " + ", ".join(
             f"{k.replace('_', ' ')} {v}" for k, v in first_firing(episodes, StopRule("own", 0.5)).items()) + "."
