@@ -152,7 +152,9 @@ def test_training_logs_the_goal_loss_and_its_held_out_bearing(bag_dir, cache_dir
     assert held and all(0.0 <= h["val_goal_bearing_deg"] <= 180.0 for h in held)
     monkeypatch.setenv("DIFNAV_FEATURE_CACHE", str(cache_dir))
     assert validation.main(["--checkpoint", str(out), "--bags", str(bag_dir)]) == 0
-    assert "| goal head bearing error, first [deg] |" in capsys.readouterr().out
+    table = capsys.readouterr().out
+    assert "| goal head bearing error, first [deg] |" in table and "| goal head distance MAE [m] |" in table
+    assert all(0.0 <= h["val_goal_distance_mae_m"] <= 10.0 for h in held)
 
 
 def test_panorama_instruction_attention_lets_the_views_read_the_words():

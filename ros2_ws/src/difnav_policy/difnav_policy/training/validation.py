@@ -171,6 +171,8 @@ def grounding_table(policy, packed: PackedSamples, max_samples: int = 4096, seed
             key = f"val_goal_bearing_{kind}_deg" if kind else "val_goal_bearing_deg"
             lines.append(f"| goal head bearing error, {kind or 'all'} [deg] | | {true[key]:.1f} | "
                          f"{shuffled[key]:.1f} |")
+        lines.append(f"| goal head distance MAE [m] | | {true['val_goal_distance_mae_m']:.2f} | "
+                     f"{shuffled['val_goal_distance_mae_m']:.2f} |")
     return "\n".join(lines)
 
 
