@@ -30,3 +30,37 @@ wait
 features $out/bags/expert $out/bags/val_seen_expert &
 features $out/bags/dart1 $out/bags/expert_holdout $out/bags/dart1_holdout &
 wait
+
+# R1's own never-stop rollouts on the third instruction of 80 training routes, every state
+# labelled by the expert (DAgger's rollouts): the pointer is judged on the policy's states, so it
+# also sees some in training. The held-out routes leave them too (the same 27 routes). 480 were
+# planned; R1 (two state encoders, bags written) took 12 s per rollout here, so session 14 cut
+# the collection at 40 per process.
+never_stop $r1 $out/bags/r1_ns_a 2880 40 31 &
+never_stop $r1 $out/bags/r1_ns_b 3120 40 32 &
+wait
+python scripts/holdout_routes.py data/big data/default --out $out/holdout_ids_again.txt \
+  --exclude $out/bags/r1_ns_a $out/bags/r1_ns_b
+cmp $out/holdout_ids.txt $out/holdout_ids_again.txt
+features $out/bags/r1_ns_a &
+features $out/bags/r1_ns_b &
+wait
+
+# head NAME [FIELD=VALUE...]: a new goal head trained alone on R1's fixed encoder (everything
+# else of R1 kept to the last weight, so its motion and its stop are R1's), 3000 x 64
+head() {
+  local name=$1
+  shift
+  [ -f $out/$name.log.json ] || OMP_NUM_THREADS=2 ros2 run difnav_policy train \
+    --bags $out/bags/expert $out/bags/dart1 $out/bags/r1_ns_a $out/bags/r1_ns_b \
+    --val-bags $out/bags/expert_holdout --init $r1 --set "$@" --fresh goal_head --train-only goal_head \
+    --freeze-depth-cnn --feature-dtype float16 --steps 3000 --batch-size 64 --lr 5e-4 --num-threads 2 \
+    --checkpoint-every 250 --val-every 500 --resume --out $out/$name.pt
+}
+# GP1: the view pointer
+head gp1 goal_head_kind=view_pointer
+# GP1's never-stop traces of the held-out routes: R1's motion and stop decision for decision,
+# with the pointer's distance beside them
+traced $out/gp1.pt $out holdout gp1 $out/holdout_ids.txt
+# GM1, the control: R1's own kind of goal head (an MLP on S_t) trained alone the same way
+head gm1 goal_head_kind=mlp

@@ -19,11 +19,12 @@ if [ ! -s $bundle ]; then
 fi
 rollouts() { python -m difnav_policy.evaluation.in_process collect --dataset data/big --split train "$@"; }
 # never_stop CKPT DIR SKIP EPISODES SEED: the policy alone on training routes, its stop ignored,
-# every state labelled by the expert (DAgger's rollouts); skipped when DIR is complete
+# every state labelled by the expert (DAgger's rollouts); skipped when DIR is complete, resumed
+# when it was interrupted
 never_stop() {
   local ckpt=$1 dir=$2 skip=$3 episodes=$4 seed=$5
   [ -f $dir/collect_summary.json ] || rollouts --checkpoint $ckpt --alpha 0 --never-stop --max-steps 45 \
-    --num-samples 8 --skip $skip --episodes $episodes --seed $seed --out $dir
+    --num-samples 8 --skip $skip --episodes $episodes --seed $seed --resume --out $dir
 }
 features() { python -m difnav_policy.data.features --config ros2_ws/src/difnav_policy/config/bundled.json "$@"; }
 

@@ -93,6 +93,17 @@ def test_the_command_line_evaluates_and_collects(env, tmp_path):
     assert main(["collect", "--dataset", str(dataset), "--split", "train", "--episodes", "2",
                  "--dart-noise-deg", "10", "--out", str(tmp_path / "bags")]) == 0
     assert len(list((tmp_path / "bags").glob("episode_*"))) == 2
+    # an interrupted collection resumes: complete bags stay, a bag cut off runs again
+    first, second = sorted((tmp_path / "bags").glob("episode_*"))
+    (second / "metadata.yaml").unlink()
+    stamp = first.stat().st_mtime_ns
+    for _ in range(2):  # the second time every bag is complete and nothing runs
+        assert main(["collect", "--dataset", str(dataset), "--split", "train", "--episodes", "2", "--resume",
+                     "--out", str(tmp_path / "bags")]) == 0
+        assert len([b for b in (tmp_path / "bags").glob("episode_*") if (b / "metadata.yaml").exists()]) == 2
+    assert first.stat().st_mtime_ns == stamp
+    with pytest.raises(SystemExit):
+        main(["eval", "--dataset", str(dataset), "--split", "train", "--resume", "--out", str(tmp_path / "e")])
     # a stop threshold of 0.999 stops at the first decision (no step taken)
     assert main(["eval", "--checkpoint", str(checkpoint), "--dataset", str(dataset), "--split", "train",
                  "--episodes", "1", "--plots", "0", "--stop-threshold", "0.999",

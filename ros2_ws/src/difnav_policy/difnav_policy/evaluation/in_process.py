@@ -17,6 +17,7 @@ Extra knobs for experiments, none of which the ROS graph has:
 from __future__ import annotations
 
 import math
+import shutil
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -207,6 +208,9 @@ def main(argv=None) -> int:
     parser.add_argument("--per-category", type=int, default=None)
     parser.add_argument("--episodes", type=int, default=None)
     parser.add_argument("--skip", type=int, default=0, help="leave out the first N (route-balanced) episodes")
+    parser.add_argument("--resume", action="store_true",
+                        help="collect: keep the episode bags already complete under --out (an interrupted "
+                             "collection) and run only the others")
     parser.add_argument("--episode-ids", type=Path, default=None,
                         help="file of the episode ids to run, one per line (a held-out part of train)")
     parser.add_argument("--alpha", type=float, default=None, help="expert probability (eval 0, collect 1)")
@@ -268,6 +272,8 @@ def main(argv=None) -> int:
         r2r, episodes = select_episodes(args.dataset, args.split, args.per_category, None, wanted)
     except KeyError as error:
         parser.error(f"--episode-ids: {error.args[0]}")
+    if args.resume and args.command != "collect":
+        parser.error("--resume is for collect (an interrupted collection of episode bags)")
     episodes = episodes[args.skip:]
     if args.episodes:
         episodes = episodes[:args.episodes]
@@ -276,6 +282,13 @@ def main(argv=None) -> int:
                    max_steps=args.max_steps, seed=args.seed)
     rollout = InProcessRollout(env, agent, options)
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.resume:
+        # rosbag2 writes metadata.yaml when a bag closes: a bag without it was cut off and runs again
+        kept = {e.episode_id for e in episodes if (args.out / f"episode_{e.episode_id}" / "metadata.yaml").exists()}
+        episodes = [e for e in episodes if e.episode_id not in kept]
+        for e in episodes:
+            shutil.rmtree(args.out / f"episode_{e.episode_id}", ignore_errors=True)
+        print(f"--resume: {len(kept)} complete episode bags kept, {len(episodes)} to collect")
     rows, runs, traces = [], [], []
     for episode in tqdm(episodes, desc=f"{args.command} {args.split}", unit="episode"):
         outcome = rollout.run(episode.episode_id)
