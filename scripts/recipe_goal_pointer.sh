@@ -46,9 +46,9 @@ features $out/bags/r1_ns_a &
 features $out/bags/r1_ns_b &
 wait
 
-# head NAME [FIELD=VALUE...]: a new goal head trained alone on R1's fixed encoder (everything
+# fit_goal_head NAME [FIELD=VALUE...]: a new goal head trained alone on R1's fixed encoder (everything
 # else of R1 kept to the last weight, so its motion and its stop are R1's), 3000 x 64
-head() {
+fit_goal_head() {
   local name=$1
   shift
   [ -f $out/$name.log.json ] || OMP_NUM_THREADS=2 ros2 run difnav_policy train \
@@ -58,9 +58,9 @@ head() {
     --checkpoint-every 250 --val-every 500 --resume --out $out/$name.pt
 }
 # GP1: the view pointer
-head gp1 goal_head_kind=view_pointer
+fit_goal_head gp1 goal_head_kind=view_pointer
 # GP1's never-stop traces of the held-out routes: R1's motion and stop decision for decision,
 # with the pointer's distance beside them
 traced $out/gp1.pt $out holdout gp1 $out/holdout_ids.txt
 # GM1, the control: R1's own kind of goal head (an MLP on S_t) trained alone the same way
-head gm1 goal_head_kind=mlp
+fit_goal_head gm1 goal_head_kind=mlp
