@@ -136,7 +136,9 @@ def plot_learning_curves(history: list[dict], out_png: Path, title: str = "") ->
         return None
     panels = [("loss", "training loss (batch)", train)]
     for key, label in (("val_loss", "held-out loss"), ("val_angle_deg", "held-out waypoint angle error [deg]"),
-                       ("val_distance_mae_m", "held-out distance error [m]")):
+                       ("val_distance_mae_m", "held-out distance error [m]"),
+                       ("val_goal_bearing_deg", "held-out goal head bearing error [deg]"),
+                       ("val_goal_distance_mae_m", "held-out goal head distance error [m]")):
         points = [(h["step"], h[key]) for h in held if math.isfinite(h.get(key, math.nan))]
         if points:
             panels.append((key, label, points))
