@@ -150,7 +150,7 @@ class DifNavConfig:
             agent frame. The goal is never an input, so the state can only meet it by grounding
             the instruction; every sample carries this target, while the waypoint loss needs
             the instruction only at first decisions and turns. 0 (default): no goal head, the
-            paper's model. Inference never uses the head.
+            paper's model. Inference uses the head only as a stop (stop_signal "goal_head").
         goal_mlp: Hidden widths of the goal head's ReLU MLP from S_t to (cos, sin, distance)
             (per view for the view pointer).
         stop_signal: Not in the paper: what decides the stop. "distance_head" (default, the
@@ -231,7 +231,7 @@ class DifNavConfig:
     distance_loss_weight: float = 1e-4
     stop_encoder: bool = False
 
-    # Auxiliary goal head (training only; not in the paper).
+    # Auxiliary goal head, and the stop that may read it (not in the paper).
     goal_auxiliary_weight: float = 0.0
     goal_mlp: tuple[int, ...] = (64,)
     goal_head_kind: str = "mlp"

@@ -1,7 +1,8 @@
 """Auxiliary goal predictors: where the goal lies in the agent frame (not in the paper).
 
-Training only. An MLP on S_t predicts the goal's bearing in the agent frame as a unit vector
-(cos, sin) and its straight-line distance / goal_scale. The goal is not observed at test time,
+A training target (inference reads it only for config.stop_signal "goal_head"). An MLP on S_t
+predicts the goal's bearing in the agent frame as a unit vector (cos, sin) and its
+straight-line distance / goal_scale. The goal is not observed at test time,
 so the state can only meet this target by reading the instruction against the panorama and
 the history; the loss gives every sample a grounding target, while the waypoint loss asks for
 the instruction only at the few decisions where the route is not obvious from the images
@@ -33,7 +34,6 @@ import math
 
 import torch
 import torch.nn as nn
-
 import torch.nn.functional as F
 
 from ..history import GOAL_SCALE_M
