@@ -62,5 +62,10 @@ fit_goal_head gp1 goal_head_kind=view_pointer
 # GP1's never-stop traces of the held-out routes: R1's motion and stop decision for decision,
 # with the pointer's distance beside them
 traced $out/gp1.pt $out holdout gp1 $out/holdout_ids.txt
-# GM1, the control: R1's own kind of goal head (an MLP on S_t) trained alone the same way
-fit_goal_head gm1 goal_head_kind=mlp
+# GP2: GP1 with the state encoder and the waypoint head training too (R1's round recipe, the
+# frozen stop kept), so that the pointer's target can shape the view tokens it reads
+[ -f $out/gp2.log.json ] || OMP_NUM_THREADS=2 ros2 run difnav_policy train \
+  --bags $out/bags/expert $out/bags/dart1 $out/bags/r1_ns_a $out/bags/r1_ns_b \
+  --val-bags $out/bags/expert_holdout --init $out/gp1.pt --train-only state_encoder action_head goal_head \
+  --freeze-depth-cnn --feature-dtype float16 --steps 1000 --batch-size 64 --lr 2e-4 --num-threads 2 \
+  --checkpoint-every 250 --val-every 500 --resume --out $out/gp2.pt
