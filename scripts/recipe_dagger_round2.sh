@@ -20,16 +20,8 @@ r1=$r1dir/r1.pt
 [ -s $r1 ] || { echo "$r1 is missing: run scripts/recipe_dagger_own_rollouts.sh first" >&2; exit 1; }
 mkdir -p $out
 
-never_stop $r1 $out/bags/r1_a 1440 480 31 &
-never_stop $r1 $out/bags/r1_b 1920 480 32 &
-wait
 # The held-out routes leave the new directories too (the same 27 routes: the script is seeded)
-python scripts/holdout_routes.py data/big data/default --out $out/holdout_ids.txt \
-  --exclude $out/bags/r1_a $out/bags/r1_b
-cmp $out/holdout_ids.txt $r1dir/holdout_ids.txt
-features $out/bags/r1_a &
-features $out/bags/r1_b &
-wait
+own_rollouts $r1 $out/bags/r1_a 1440 $out/bags/r1_b 1920 480 $out/holdout_ids.txt $r1dir/holdout_ids.txt
 
 demos="$s8/bags/expert $r1dir/bags/expert $r1dir/bags/dart1"
 e7_rollouts="$s8/bags/ns_a $s8/bags/ns_b $s9/bags/ns_c $s9/bags/ns_d"

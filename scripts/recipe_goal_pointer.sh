@@ -36,15 +36,7 @@ wait
 # also sees some in training. The held-out routes leave them too (the same 27 routes). 480 were
 # planned; R1 (two state encoders, bags written) took 12 s per rollout here, so session 14 cut
 # the collection at 40 per process.
-never_stop $r1 $out/bags/r1_ns_a 2880 40 31 &
-never_stop $r1 $out/bags/r1_ns_b 3120 40 32 &
-wait
-python scripts/holdout_routes.py data/big data/default --out $out/holdout_ids_again.txt \
-  --exclude $out/bags/r1_ns_a $out/bags/r1_ns_b
-cmp $out/holdout_ids.txt $out/holdout_ids_again.txt
-features $out/bags/r1_ns_a &
-features $out/bags/r1_ns_b &
-wait
+own_rollouts $r1 $out/bags/r1_ns_a 2880 $out/bags/r1_ns_b 3120 40 $out/holdout_ids_again.txt $out/holdout_ids.txt
 
 # fit_goal_head NAME [FIELD=VALUE...]: a new goal head trained alone on R1's fixed encoder (everything
 # else of R1 kept to the last weight, so its motion and its stop are R1's), 3000 x 64
@@ -69,3 +61,9 @@ traced $out/gp1.pt $out holdout gp1 $out/holdout_ids.txt
   --val-bags $out/bags/expert_holdout --init $out/gp1.pt --train-only state_encoder action_head goal_head \
   --freeze-depth-cnn --feature-dtype float16 --steps 1000 --batch-size 64 --lr 2e-4 --num-threads 2 \
   --checkpoint-every 250 --val-every 500 --resume --out $out/gp2.pt
+# GP2's never-stop traces of the held-out routes, and GP2 against R1 (GP1's traces are R1's
+# trajectories and stop) with each one's own stop
+traced $out/gp2.pt $out holdout gp2 $out/holdout_ids.txt
+python -m difnav_policy.evaluation.compare --a $out/holdout_gp1_s0/stop_traces.json \
+  $out/holdout_gp1_s1/stop_traces.json --b $out/holdout_gp2_s0/stop_traces.json \
+  $out/holdout_gp2_s1/stop_traces.json --names R1 GP2 --out $out/compare_holdout_gp2

@@ -1,6 +1,6 @@
 # Shared by the stop and DAgger recipes (scripts/recipe_stop_*.sh, recipe_dagger_*.sh); source it, do not run it.
 # Sets the environment and $bundle (E7, see below) and defines: rollouts (in-process collection on data/big train),
-# never_stop (DAgger rollouts of a checkpoint), features (the feature cache of bag directories), trace (a never-stop traced evaluation of
+# never_stop (DAgger rollouts of a checkpoint), own_rollouts (two of them side by side, held out), features (the feature cache of bag directories), trace (a never-stop traced evaluation of
 # held-out episodes, two halves side by side, merged into DIR/stop_traces.json), traced (a checkpoint's traces with sampler
 # seeds 0 and 1 on one part, and their stop-rule replay).
 set -euo pipefail
@@ -27,6 +27,20 @@ never_stop() {
     --num-samples 8 --skip $skip --episodes $episodes --seed $seed --resume --out $dir
 }
 features() { python -m difnav_policy.data.features --config ros2_ws/src/difnav_policy/config/bundled.json "$@"; }
+# own_rollouts CKPT DIR_A SKIP_A DIR_B SKIP_B EPISODES IDS_OUT IDS: never_stop CKPT into two
+# directories side by side (seeds 31 and 32), the held-out routes moved out of both (the script is
+# seeded: IDS_OUT must equal IDS, the ids of the round before), and their feature caches
+own_rollouts() {
+  local ckpt=$1 a=$2 skip_a=$3 b=$4 skip_b=$5 episodes=$6 ids_out=$7 ids=$8
+  never_stop $ckpt $a $skip_a $episodes 31 &
+  never_stop $ckpt $b $skip_b $episodes 32 &
+  wait
+  python scripts/holdout_routes.py data/big data/default --out $ids_out --exclude $a $b
+  cmp $ids_out $ids
+  features $a &
+  features $b &
+  wait
+}
 
 # trace CKPT DIR SEED IDS [EVAL ARGS...]: skipped when DIR/stop_traces.json exists
 trace() {
