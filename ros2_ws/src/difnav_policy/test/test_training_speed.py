@@ -136,7 +136,9 @@ def test_detach_history_panoramas_changes_only_the_gradient():
     torch.testing.assert_close(d_loss, loss)
     for name in grads:  # everything after the panoramas sees the same values and gradients
         if name.startswith(("action_head.", "distance_head.", "state_encoder.cross_layers.")):
-            torch.testing.assert_close(d_grads[name], grads[name], rtol=1e-4, atol=1e-7, msg=name)
+            # up to float32 summation order, which differs by CPU: 1e-5 of the tensor's largest entry
+            scale = float(grads[name].abs().max())
+            torch.testing.assert_close(d_grads[name], grads[name], rtol=1e-4, atol=1e-5 * scale + 1e-9, msg=name)
     cnn = "state_encoder.depth_cnn.net.0.weight"
     assert not torch.allclose(d_grads[cnn], grads[cnn])  # the past panoramas no longer train the CNN
 

@@ -31,7 +31,8 @@ def test_free_step_turns_and_moves_the_full_length(room):
     motion = MotionModel(room)
     result = motion.step((2.0, 2.0, 0.0, 0.0), (2.0, 2.25, 0.0))
     assert not result.collided and result.contacts == 0
-    assert result.pose[:3] == pytest.approx((2.0, 2.25, 0.0), abs=1e-9)
+    # the ray casts are float32: one unit in the last place of 2.25 m is 2.4e-7 m
+    assert result.pose[:3] == pytest.approx((2.0, 2.25, 0.0), abs=1e-6)
     assert result.pose[3] == pytest.approx(math.pi / 2)
     assert result.distance == pytest.approx(0.25)
     still = motion.step((2.0, 2.0, 0.0, 1.0), (2.0, 2.0, 0.0))
