@@ -44,6 +44,10 @@ from .state_encoder import EncodedState
 MIN_BEARING_DISTANCE_M = 0.5
 
 
+def _wrap(angle: torch.Tensor) -> torch.Tensor:
+    return torch.remainder(angle + math.pi, 2 * math.pi) - math.pi
+
+
 def build_goal_head(config: DifNavConfig) -> "GoalHead | GoalPointerHead | None":
     """The config's goal head; None at goal_auxiliary_weight 0 (the paper's model)."""
     if config.goal_auxiliary_weight <= 0:
@@ -87,12 +91,8 @@ class GoalHead(nn.Module):
         bearing, _, weight = GoalHead.targets(goal)
         predicted = torch.atan2(prediction[:, 1], prediction[:, 0])
         truth = torch.atan2(bearing[:, 1], bearing[:, 0])
-        diff = torch.remainder(predicted - truth + math.pi, 2 * math.pi) - math.pi
+        diff = _wrap(predicted - truth)
         return torch.where(weight > 0, diff.abs().rad2deg(), torch.full_like(diff, math.nan))
-
-
-def _wrap(angle: torch.Tensor) -> torch.Tensor:
-    return torch.remainder(angle + math.pi, 2 * math.pi) - math.pi
 
 
 class GoalPointerHead(nn.Module):
