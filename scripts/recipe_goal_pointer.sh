@@ -14,43 +14,11 @@ out=${1:-runs/s14}
 r1=ros2_ws/src/difnav_policy/checkpoints/difnav_default.pt
 mkdir -p $out
 
-# Data: the datasets, 1440 clean and 1440 DART demonstrations, the held-out routes' bags moved
-# out, the val_seen demonstrations, and their feature caches
-[ -d data/default ] || ros2 run difnav_sim make_dataset --out data/default --val-episodes-per-scene 8 --no-progress
-[ -d data/big ] || ros2 run difnav_sim make_dataset --out data/big --extra-train-routes-per-scene 120 \
-  --extra-train-scenes-per-category 2 --goals-per-start 3 --val-episodes-per-scene 8 --no-progress
-[ -f $out/bags/expert/collect_summary.json ] || rollouts --episodes 1440 --out $out/bags/expert &
-[ -f $out/bags/dart1/collect_summary.json ] || rollouts --skip 1440 --episodes 1440 --dart-noise-deg 25 \
-  --seed 1 --out $out/bags/dart1 &
-wait
-[ -f $out/holdout_ids.txt ] || python scripts/holdout_routes.py data/big data/default --out $out/holdout_ids.txt \
-  --exclude $out/bags/expert $out/bags/dart1
-[ -f $out/bags/val_seen_expert/collect_summary.json ] || python -m difnav_policy.evaluation.in_process collect \
-  --dataset data/big --split val_seen --out $out/bags/val_seen_expert
-features $out/bags/expert $out/bags/val_seen_expert &
-features $out/bags/dart1 $out/bags/expert_holdout $out/bags/dart1_holdout &
-wait
+# Data: goal_data (recipe_lib.sh)
+goal_data $out $r1
 
-# R1's own never-stop rollouts on the third instruction of 80 training routes, every state
-# labelled by the expert (DAgger's rollouts): the pointer is judged on the policy's states, so it
-# also sees some in training. The held-out routes leave them too (the same 27 routes). 480 were
-# planned; R1 (two state encoders, bags written) took 12 s per rollout here, so session 14 cut
-# the collection at 40 per process.
-own_rollouts $r1 $out/bags/r1_ns_a 2880 $out/bags/r1_ns_b 3120 40 $out/holdout_ids_again.txt $out/holdout_ids.txt
-
-# fit_goal_head NAME [FIELD=VALUE...]: a new goal head trained alone on R1's fixed encoder (everything
-# else of R1 kept to the last weight, so its motion and its stop are R1's), 3000 x 64
-fit_goal_head() {
-  local name=$1
-  shift
-  [ -f $out/$name.log.json ] || OMP_NUM_THREADS=2 ros2 run difnav_policy train \
-    --bags $out/bags/expert $out/bags/dart1 $out/bags/r1_ns_a $out/bags/r1_ns_b \
-    --val-bags $out/bags/expert_holdout --init $r1 --set "$@" --fresh goal_head --train-only goal_head \
-    --freeze-depth-cnn --feature-dtype float16 --steps 3000 --batch-size 64 --lr 5e-4 --num-threads 2 \
-    --checkpoint-every 250 --val-every 500 --resume --out $out/$name.pt
-}
 # GP1: the view pointer
-fit_goal_head gp1 goal_head_kind=view_pointer
+fit_goal_head $out $out $r1 gp1 goal_head_kind=view_pointer
 # GP1's never-stop traces of the held-out routes: R1's motion and stop decision for decision,
 # with the pointer's distance beside them
 traced $out/gp1.pt $out holdout gp1 $out/holdout_ids.txt

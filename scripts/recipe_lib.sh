@@ -2,7 +2,8 @@
 # Sets the environment and $bundle (E7, see below) and defines: rollouts (in-process collection on data/big train),
 # never_stop (DAgger rollouts of a checkpoint), own_rollouts (two of them side by side, held out), features (the feature cache of bag directories), trace (a never-stop traced evaluation of
 # held-out episodes, two halves side by side, merged into DIR/stop_traces.json), traced (a checkpoint's traces with sampler
-# seeds 0 and 1 on one part, and their stop-rule replay).
+# seeds 0 and 1 on one part, and their stop-rule replay), goal_data (session 14's demonstrations and R1's rollouts)
+# and fit_goal_head (a new goal head on R1's fixed encoder).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 . ./env.sh >/dev/null
@@ -76,4 +77,45 @@ traced() {
   done
   python -m difnav_policy.evaluation.stop_rules $out/${part}_${name}_s0/stop_traces.json \
     $out/${part}_${name}_s1/stop_traces.json --out $out/stop_rules_${part}_${name} | tail -4
+}
+
+# goal_data OUT R1: session 14's data for the goal heads, built for a fresh machine. The datasets
+# (data/default, data/big), 1440 clean and 1440 DART demonstrations of data/big in OUT/bags, the
+# held-out routes' bags moved out (OUT/holdout_ids.txt, the same 27 routes as sessions 6-13), the
+# val_seen demonstrations, and 80 never-stop rollouts of R1 on the third instruction of training
+# routes (DAgger's rollouts, every state labelled by the expert: the heads are judged on the
+# policy's states, so they also see some in training; 480 were planned, R1 takes 12 s per rollout
+# here), with their feature caches. Every step skips what it finds done.
+goal_data() {
+  local out=$1 r1=$2
+  mkdir -p $out
+  [ -d data/default ] || ros2 run difnav_sim make_dataset --out data/default --val-episodes-per-scene 8 --no-progress
+  [ -d data/big ] || ros2 run difnav_sim make_dataset --out data/big --extra-train-routes-per-scene 120 \
+    --extra-train-scenes-per-category 2 --goals-per-start 3 --val-episodes-per-scene 8 --no-progress
+  [ -f $out/bags/expert/collect_summary.json ] || rollouts --episodes 1440 --out $out/bags/expert &
+  [ -f $out/bags/dart1/collect_summary.json ] || rollouts --skip 1440 --episodes 1440 --dart-noise-deg 25 \
+    --seed 1 --out $out/bags/dart1 &
+  wait
+  [ -f $out/holdout_ids.txt ] || python scripts/holdout_routes.py data/big data/default --out $out/holdout_ids.txt \
+    --exclude $out/bags/expert $out/bags/dart1
+  [ -f $out/bags/val_seen_expert/collect_summary.json ] || python -m difnav_policy.evaluation.in_process collect \
+    --dataset data/big --split val_seen --out $out/bags/val_seen_expert
+  features $out/bags/expert $out/bags/val_seen_expert &
+  features $out/bags/dart1 $out/bags/expert_holdout $out/bags/dart1_holdout &
+  wait
+  own_rollouts $r1 $out/bags/r1_ns_a 2880 $out/bags/r1_ns_b 3120 40 $out/holdout_ids_again.txt $out/holdout_ids.txt
+}
+
+# fit_goal_head DATA OUT R1 NAME FIELD=VALUE...: a new goal head (the config changes given) trained
+# alone on R1's fixed encoder, everything else of R1 kept to the last weight, so its motion and its
+# stop are R1's: 3000 x 64 on goal_data's bags in DATA, held out on its held-out demonstrations,
+# written to OUT/NAME.pt. data/big's scenes give the landmark head its targets.
+fit_goal_head() {
+  local data=$1 out=$2 r1=$3 name=$4
+  shift 4
+  [ -f $out/$name.log.json ] || OMP_NUM_THREADS=2 ros2 run difnav_policy train \
+    --bags $data/bags/expert $data/bags/dart1 $data/bags/r1_ns_a $data/bags/r1_ns_b \
+    --val-bags $data/bags/expert_holdout --init $r1 --set "$@" --fresh goal_head --train-only goal_head \
+    --freeze-depth-cnn --feature-dtype float16 --steps 3000 --batch-size 64 --lr 5e-4 --num-threads 2 \
+    --checkpoint-every 250 --val-every 500 --scene-dirs data/big --resume --out $out/$name.pt
 }

@@ -183,6 +183,7 @@ def build_policy_batch(
     distance: float | None = None,
     stop: bool | None = None,
     goal=None,
+    landmark=None,
 ) -> dict[str, torch.Tensor]:
     """The batch dict of DifNavPolicy.compute_loss / act for one sample (batch axis of size 1).
 
@@ -233,6 +234,8 @@ def build_policy_batch(
     batch["progress"] = torch.tensor([episode_progress(current_step, current_path_distance)])
     if goal is not None:
         batch["goal"] = torch.tensor([goal_vector(goal, current_pose)], dtype=torch.float32)
+    if landmark is not None:  # data.landmarks: the goal landmark's target row
+        batch["landmark"] = torch.as_tensor(np.asarray(landmark, dtype=np.float32)).reshape(1, -1)
     batch["headings"] = torch.as_tensor(np.asarray(headings, dtype=np.float32)).reshape(1, -1)
     tokens = instr["tokens"].detach().cpu().float()
     imask = instr["mask"].detach().cpu().bool()

@@ -242,6 +242,7 @@ class PolicySampleDataset(torch.utils.data.Dataset):
             {"tokens": feats.instr_tokens, "mask": feats.instr_mask},
             d.pose, s.path_distance, d.step, self.history_len,
             action=s.action, distance=s.distance, stop=s.stop, goal=record.goal,
+            landmark=None if record.landmark is None else record.landmark[s.decision],
         )
 
     collate = staticmethod(collate_policy_batches)

@@ -56,3 +56,5 @@ class EpisodeRecord:
     complete: bool = False  # the writer closed the bag and marked it complete
     unpaired_decisions: int = 0  # decisions dropped because no panorama preceded them
     path: Path | None = None
+    # [decisions, 4] goal-landmark targets (data.landmarks.attach_landmarks); None until attached
+    landmark: np.ndarray | None = None

@@ -15,7 +15,7 @@ STOP_MODES = ("distance", "classification", "weighted_classification", "within_r
 SAMPLE_SELECTIONS = ("medoid", "first", "random")
 SCHEDULERS = ("ddpm", "ddim")
 RGB_NORMALISATIONS = ("efficientnet_lite", "imagenet")
-GOAL_HEAD_KINDS = ("mlp", "view_pointer")
+GOAL_HEAD_KINDS = ("mlp", "view_pointer", "landmark_pointer")
 STOP_SIGNALS = ("distance_head", "goal_head")
 # Removed field that older checkpoints still store, always as {}; from_dict drops it.
 LEGACY_EMPTY_KEY = "extra"
@@ -163,6 +163,9 @@ class DifNavConfig:
         goal_head_kind: "mlp" (default): the goal head reads S_t alone. "view_pointer": it
             chooses the view the goal lies in, each current view token attending to the
             instruction, and reads the offset and distance from that view (model/goal_head.py).
+            "landmark_pointer": the same pointer aimed at the thing the instruction's last
+            clause names, or "not in sight"; trained on the batch key "landmark" (the dataset's
+            scenes give it: TrainConfig.scene_dirs), and its distance is the landmark's.
     """
 
     # Observation (what a checkpoint expects from the simulator or robot).

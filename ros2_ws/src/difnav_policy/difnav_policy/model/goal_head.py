@@ -21,7 +21,15 @@ Two forms (config.goal_head_kind):
   new routes (docs/diagnosis.md, item 30); a pointer asks each view "is the instruction's
   goal here?", the form in which the views hold the answer.
 
-Both take the state encoder's EncodedState and return the same [B, 3] prediction.
+- "landmark_pointer" (LandmarkPointerHead): the same pointer, aimed at the thing the
+  instruction's last clause names (the white fridge, the doorway of the kitchen) instead of the
+  goal point, with one more choice, "not in sight". Its target is perceptual: the named thing in
+  a view, or not in any (data.landmarks: line of sight in the scene), where the goal point is
+  mostly behind walls. The distance it reports is the landmark's when in sight and GOAL_SCALE_M
+  otherwise, so stop_signal "goal_head" reads "the named thing is in sight within goal_stop_m".
+
+All take the state encoder's EncodedState and return the same [B, 3] prediction; target_key
+names the batch key their loss reads.
 
 Input batch key "goal": [B, 3] = (forward, left, distance) / GOAL_SCALE_M in the agent frame
 (history.goal_vector). The bearing term is left out where the goal is closer than
@@ -52,10 +60,13 @@ def build_goal_head(config: DifNavConfig) -> "GoalHead | GoalPointerHead | None"
     """The config's goal head; None at goal_auxiliary_weight 0 (the paper's model)."""
     if config.goal_auxiliary_weight <= 0:
         return None
-    return GoalPointerHead(config) if config.goal_head_kind == "view_pointer" else GoalHead(config)
+    heads = {"mlp": GoalHead, "view_pointer": GoalPointerHead, "landmark_pointer": LandmarkPointerHead}
+    return heads[config.goal_head_kind](config)
 
 
 class GoalHead(nn.Module):
+    target_key = "goal"
+
     def __init__(self, config: DifNavConfig):
         super().__init__()
         self.net = mlp((config.hidden_size, *config.goal_mlp, 3))
@@ -94,11 +105,18 @@ class GoalHead(nn.Module):
         diff = _wrap(predicted - truth)
         return torch.where(weight > 0, diff.abs().rad2deg(), torch.full_like(diff, math.nan))
 
+    @staticmethod
+    def distance_target(goal: torch.Tensor) -> torch.Tensor:
+        """[B] the distance / GOAL_SCALE_M that forward()[:, 2] should report."""
+        return goal[:, 2].float().clamp(0.0, 1.0)
+
 
 class GoalPointerHead(nn.Module):
     """The goal as a pointer over the current panorama's views (goal_head_kind "view_pointer")."""
 
+    target_key = "goal"
     bearing_error_deg = staticmethod(GoalHead.bearing_error_deg)
+    distance_target = staticmethod(GoalHead.distance_target)
 
     def __init__(self, config: DifNavConfig):
         super().__init__()
@@ -137,3 +155,62 @@ class GoalPointerHead(nn.Module):
         mean_distance = (logits.softmax(dim=-1) * view_distance).sum(-1)
         distance_loss = ((view_distance[rows, nearest] - distance) ** 2 + (mean_distance - distance) ** 2).mean()
         return pointed + distance_loss
+
+
+class LandmarkPointerHead(GoalPointerHead):
+    """The instruction's named goal landmark as a pointer over the views, or "not in sight"
+    (goal_head_kind "landmark_pointer"). Input batch key "landmark": [B, 4] =
+    (forward, left, distance) / GOAL_SCALE_M and 1.0 where in sight (data.landmarks)."""
+
+    target_key = "landmark"
+
+    def __init__(self, config: DifNavConfig):
+        super().__init__(config)
+        self.unseen = mlp((config.hidden_size, *config.goal_mlp, 1))
+
+    def choices(self, encoded: EncodedState) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Logits [B, V + 1] (the views, then "not in sight"), bearings [B, V], distances [B, V]."""
+        logits, bearing, distance = self.views(encoded)
+        return torch.cat([logits, self.unseen(encoded.state)], dim=-1), bearing, distance
+
+    def forward(self, encoded: EncodedState) -> torch.Tensor:
+        logits, bearing, distance = self.choices(encoded)
+        p = logits.softmax(dim=-1)
+        pv, unseen = p[:, :-1], p[:, -1]
+        return torch.stack([(pv * bearing.cos()).sum(-1), (pv * bearing.sin()).sum(-1),
+                            (pv * distance).sum(-1) + unseen], dim=-1)
+
+    @staticmethod
+    def _check(landmark: torch.Tensor) -> torch.Tensor:
+        if landmark.dim() != 2 or landmark.shape[1] != 4:
+            raise ValueError(f"landmark must be [B, 4] (forward, left, distance / {GOAL_SCALE_M} m, "
+                             f"in sight), got {tuple(landmark.shape)}")
+        return landmark.float()
+
+    def loss(self, encoded: EncodedState, landmark: torch.Tensor) -> torch.Tensor:
+        landmark = self._check(landmark)
+        seen = landmark[:, 3] > 0.5
+        unit, distance, _ = GoalHead.targets(landmark[:, :3])
+        logits, bearing, view_distance = self.choices(encoded)
+        truth = torch.atan2(unit[:, 1], unit[:, 0])
+        nearest = _wrap(encoded.headings.float() - truth[:, None]).abs().argmin(dim=1)
+        target = torch.where(seen, nearest, torch.full_like(nearest, logits.shape[1] - 1))
+        choice = F.cross_entropy(logits, target)
+        rows = torch.arange(landmark.shape[0], device=landmark.device)
+        where = seen.float()
+        offset = _wrap(bearing[rows, nearest] - truth) ** 2
+        located = offset + (view_distance[rows, nearest] - distance) ** 2
+        return choice + (located * where).sum() / where.sum().clamp_min(1.0)
+
+    @staticmethod
+    def bearing_error_deg(prediction: torch.Tensor, landmark: torch.Tensor) -> torch.Tensor:
+        """As GoalHead's, for landmarks in sight; NaN elsewhere."""
+        landmark = LandmarkPointerHead._check(landmark)
+        error = GoalHead.bearing_error_deg(prediction, landmark[:, :3])
+        return torch.where(landmark[:, 3] > 0.5, error, torch.full_like(error, math.nan))
+
+    @staticmethod
+    def distance_target(landmark: torch.Tensor) -> torch.Tensor:
+        """The landmark's distance where in sight, 1.0 (GOAL_SCALE_M) elsewhere."""
+        landmark = LandmarkPointerHead._check(landmark)
+        return torch.where(landmark[:, 3] > 0.5, landmark[:, 2].clamp(0.0, 1.0), torch.ones_like(landmark[:, 2]))

@@ -204,9 +204,12 @@ class DifNavPolicy(nn.Module):
             loss = loss + self.config.distance_loss_weight * dist_loss
             out["distance"] = dist_loss.detach()
         if self.goal_head is not None:
-            if "goal" not in batch:
-                raise ValueError("goal_auxiliary_weight > 0 needs the batch's goal [B, 3] (from the episode records)")
-            goal_loss = self.goal_head.loss(encoded, batch["goal"])
+            key = self.goal_head.target_key
+            if key not in batch:
+                raise ValueError(f"goal_auxiliary_weight > 0 with goal_head_kind {self.config.goal_head_kind!r} "
+                                 f"needs the batch's {key!r} (from the episode records"
+                                 + (": give the dataset folders, TrainConfig.scene_dirs)" if key == "landmark" else ")"))
+            goal_loss = self.goal_head.loss(encoded, batch[key])
             loss = loss + self.config.goal_auxiliary_weight * goal_loss
             out["goal"] = goal_loss.detach()
         return {"loss": loss, **out}

@@ -28,6 +28,7 @@ from torch import nn
 from ..checkpoint import load_checkpoint, save_checkpoint
 from ..data.bags import list_episode_bags, read_episode_bag
 from ..data.features import EpisodeFeatures, FeatureCache, PackedSamples, PolicySampleDataset
+from ..data.landmarks import attach_landmarks
 from ..data.records import EpisodeRecord
 from ..data.samples import TrainingSample, build_samples
 from ..model.config import DifNavConfig
@@ -102,11 +103,14 @@ def load_training_data(policy: DifNavPolicy, bag_dirs: Sequence[str | os.PathLik
                        cache_dir: str | os.PathLike | None = None,
                        spacing: float | None = None,
                        feature_dtype: torch.dtype = torch.float32,
-                       depth_cnn: nn.Module | None = None) -> TrainingData:
+                       depth_cnn: nn.Module | None = None,
+                       scene_dirs: Sequence[str | os.PathLike] = ()) -> TrainingData:
     """Read every complete episode bag under bag_dirs, build samples and their frozen features
     (from the cache when present), held in feature_dtype (TrainConfig.feature_dtype). Episodes
     without a labelled decision are left out. depth_cnn: a frozen depth CNN that encodes each
-    episode's depth views as it is read (EpisodeFeatures.encode_depth)."""
+    episode's depth views as it is read (EpisodeFeatures.encode_depth). scene_dirs: the
+    datasets the bags were recorded in, for the goal landmark's targets, which only a
+    landmark-pointer goal head reads (data.landmarks)."""
     cfg = policy.config
     cache = FeatureCache(policy, cache_dir)
     bags, records, features, samples = [], [], [], []
@@ -139,6 +143,8 @@ def load_training_data(policy: DifNavPolicy, bag_dirs: Sequence[str | os.PathLik
                          "bag with a labelled decision")
     log.info("%d samples from %d bags (feature cache %s: %d hits, %d computed)", len(samples),
              len(bags), cache.cache_dir, cache.hits, cache.misses)
+    if getattr(policy.goal_head, "target_key", None) == "landmark":
+        attach_landmarks(records, scene_dirs)
     dataset = PolicySampleDataset(records, features, samples, cfg.effective_history_len)
     return TrainingData(bags, records, features, samples, dataset)
 
@@ -355,7 +361,8 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
     if world > 1 and rank != 0:
         torch.distributed.barrier()
     data = load_training_data(policy, bag_dirs, cache_dir, spacing,
-                              feature_dtype=getattr(torch, settings.feature_dtype), depth_cnn=depth_cnn)
+                              feature_dtype=getattr(torch, settings.feature_dtype), depth_cnn=depth_cnn,
+                              scene_dirs=settings.scene_dirs)
     if world > 1 and rank == 0:
         torch.distributed.barrier()
 
@@ -404,7 +411,7 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
     if val_bags and rank == 0:
         from .validation import HeldOutValidation
 
-        held_out = load_training_data(policy, val_bags, cache_dir, spacing)
+        held_out = load_training_data(policy, val_bags, cache_dir, spacing, scene_dirs=settings.scene_dirs)
         validation = HeldOutValidation(PackedSamples(held_out.dataset), seed=seed)
         log.info("held-out validation on %d samples from %d bags", len(held_out.samples), len(held_out.bags))
 

@@ -98,9 +98,10 @@ class HeldOutValidation:
                 stops.extend((act.stop.cpu().numpy() == batch["stop"].numpy()).tolist())
                 if policy.goal_head is not None:
                     predicted_goal = policy.goal_head(policy.state_encoder.encode(policy._to_device(batch)))
-                    bearings.extend(policy.goal_head.bearing_error_deg(predicted_goal, batch["goal"]).tolist())
+                    target = batch[policy.goal_head.target_key]
+                    bearings.extend(policy.goal_head.bearing_error_deg(predicted_goal, target).tolist())
                     goal_errors.extend((GOAL_SCALE_M * (predicted_goal[:, 2].clamp(0.0, 1.0)
-                                                        - batch["goal"][:, 2].float().clamp(0.0, 1.0))).abs().tolist())
+                                                        - policy.goal_head.distance_target(target))).abs().tolist())
                     bearing_kinds.extend(decision_kinds(batch).tolist())
         finally:
             policy.train(was_training)

@@ -18,6 +18,8 @@ from typing import Sequence
 import numpy as np
 from shapely.geometry import LineString
 
+from .landmarks import goal_landmark
+
 COLOUR_NAMES = {
     "white": (235, 235, 235), "black": (25, 25, 25), "grey": (128, 128, 128),
     "red": (200, 30, 30), "green": (40, 150, 50), "blue": (40, 70, 200), "yellow": (230, 210, 40),
@@ -256,27 +258,14 @@ class RouteDescriber:
         return chosen[:4]
 
     def _stop(self, points, annotations, room_track) -> RouteEvent:
-        goal = points[-1]
         room = room_track[-1] if room_track else ""
         index = len(points) - 1
-        if annotations is not None and getattr(annotations, "objects", None):
-            best, best_d = None, np.inf
-            for obj in annotations.objects:
-                position = np.asarray(obj.position, dtype=np.float64)
-                if abs(position[2] - goal[2]) > max(1.5, obj.size[2]):
-                    continue
-                footprint = 0.5 * float(np.hypot(obj.size[0], obj.size[1]))
-                d = float(np.linalg.norm(position[:2] - goal[:2])) - footprint
-                if d < best_d:
-                    best, best_d = obj, d
-            if best is not None and best_d <= self.stop_radius:
-                name = " ".join(w for w in (colour_name(best.colour), _words(best.type)) if w)
-                return RouteEvent("stop", index, room=room, landmark=name, target="object")
-        if annotations is not None and getattr(annotations, "doors", None):
-            for door in annotations.doors:
-                position = np.asarray(door.position, dtype=np.float64)
-                if np.linalg.norm(position[:2] - goal[:2]) <= 1.0 and abs(position[2] - goal[2]) < 1.0:
-                    return RouteEvent("stop", index, room=room, target="door")
+        landmark = goal_landmark(annotations, points[-1], self.stop_radius)
+        if landmark is not None and landmark.kind == "object":
+            name = " ".join(w for w in (colour_name(landmark.obj.colour), _words(landmark.obj.type)) if w)
+            return RouteEvent("stop", index, room=room, landmark=name, target="object")
+        if landmark is not None:
+            return RouteEvent("stop", index, room=room, target="door")
         return RouteEvent("stop", index, room=room, target="room" if room else "")
 
     @staticmethod

@@ -1,0 +1,114 @@
+"""Landmark targets of recorded episodes: where the instruction's named goal thing is, and
+whether the agent could see it, at every decision (goal_head_kind "landmark_pointer").
+
+Bags do not hold the scene, so the targets come from the scene files of the dataset the
+episodes were recorded in: each record's scene_id is looked up under the given dataset folders
+(`<dataset>/scenes/<id>/<id>.glb`, or any mesh named after it below the folder), the landmark is
+the generator's own (difnav_sim.tasks.landmarks.goal_landmark) and its visibility is a
+line-of-sight test from each decision's pose.
+
+A target row is LANDMARK_DIM floats: (forward, left, distance) / GOAL_SCALE_M of the landmark in
+the agent frame (the distance is planar, to the object's box or the doorway's centre) and 1.0
+where it is in sight, else 0.0. Episodes whose goal names only a room have rows of zeros.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from ..history import GOAL_SCALE_M
+from .records import EpisodeRecord
+
+log = logging.getLogger(__name__)
+
+LANDMARK_DIM = 4
+MESH_SUFFIXES = (".glb", ".gltf", ".ply", ".obj")
+
+
+def landmark_vector(landmark, pose, visible: bool) -> list[float]:
+    """One target row for a GoalLandmark seen from an (x, y, z, yaw) pose."""
+    x, y, z, yaw = (float(v) for v in pose)
+    dx, dy = float(landmark.position[0]) - x, float(landmark.position[1]) - y
+    c, s = math.cos(yaw), math.sin(yaw)
+    if landmark.obj is not None:
+        distance = landmark.obj.distance_to([x, y, float(landmark.position[2])])
+    else:
+        distance = math.hypot(dx, dy)
+    return [(c * dx + s * dy) / GOAL_SCALE_M, (-s * dx + c * dy) / GOAL_SCALE_M,
+            distance / GOAL_SCALE_M, 1.0 if visible else 0.0]
+
+
+class SceneFinder:
+    """Scenes by id from dataset folders, each loaded once."""
+
+    def __init__(self, dataset_dirs: Sequence[str | os.PathLike]):
+        self.roots = [Path(d) for d in dataset_dirs]
+        missing = [str(r) for r in self.roots if not r.is_dir()]
+        if missing:
+            raise ValueError(f"scene folders not found: {missing}")
+        self._scenes: dict[str, object] = {}
+
+    def path(self, scene_id: str) -> Path:
+        stem = Path(scene_id).stem
+        for root in self.roots:
+            for folder in (root / "scenes" / stem, root / stem, root):
+                for suffix in MESH_SUFFIXES:
+                    if (folder / f"{stem}{suffix}").is_file():
+                        return folder / f"{stem}{suffix}"
+        for root in self.roots:
+            for suffix in MESH_SUFFIXES:
+                hit = next(iter(sorted(root.rglob(f"{stem}{suffix}"))), None)
+                if hit is not None:
+                    return hit
+        raise ValueError(f"scene {scene_id!r} is in none of {[str(r) for r in self.roots]}: give the "
+                         "dataset folders the bags were recorded in")
+
+    def scene(self, scene_id: str):
+        from difnav_sim.scenes.scene import load_scene
+
+        if scene_id not in self._scenes:
+            self._scenes[scene_id] = load_scene(self.path(scene_id))
+        return self._scenes[scene_id]
+
+
+def landmark_targets(record: EpisodeRecord, scene, visibility) -> np.ndarray:
+    """[decisions, LANDMARK_DIM] targets of one record in its scene (LandmarkVisibility given)."""
+    from difnav_sim.tasks.landmarks import goal_landmark
+
+    out = np.zeros((len(record.decisions), LANDMARK_DIM), dtype=np.float32)
+    landmark = goal_landmark(scene.annotations, record.goal)
+    if landmark is None or not record.decisions:
+        return out
+    poses = np.array([d.pose for d in record.decisions], dtype=np.float64)
+    seen = visibility.visible(landmark, poses)
+    for i, (pose, visible) in enumerate(zip(poses, seen)):
+        out[i] = landmark_vector(landmark, pose, bool(visible))
+    return out
+
+
+def attach_landmarks(records: Sequence[EpisodeRecord], dataset_dirs: Sequence[str | os.PathLike]) -> None:
+    """Set record.landmark for every record (in place), from the scenes under dataset_dirs."""
+    from difnav_sim.tasks.landmarks import LandmarkVisibility
+
+    if not dataset_dirs:
+        raise ValueError("landmark targets need the dataset folders the bags were recorded in "
+                         "(TrainConfig.scene_dirs, --scene-dirs)")
+    finder = SceneFinder(dataset_dirs)
+    visibility: dict[str, LandmarkVisibility] = {}
+    named = seen = decisions = 0
+    for record in records:
+        scene = finder.scene(record.scene_id)
+        if record.scene_id not in visibility:
+            visibility[record.scene_id] = LandmarkVisibility(scene.mesh)
+        record.landmark = landmark_targets(record, scene, visibility[record.scene_id])
+        named += int(record.landmark[:, 2].any() or record.landmark[:, 3].any())
+        seen += int(record.landmark[:, 3].sum())
+        decisions += len(record.decisions)
+    log.info("landmark targets: %d of %d episodes name one; in sight at %d of %d decisions",
+             named, len(records), seen, decisions)

@@ -1,0 +1,129 @@
+"""The goal landmark's targets from the dataset's scenes, and the landmark pointer that learns them."""
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from difnav_policy.data.bags import write_episode_record
+from difnav_policy.data.landmarks import LANDMARK_DIM, attach_landmarks
+from difnav_policy.data.records import DecisionRecord, EpisodeRecord
+from difnav_policy.model import DifNavConfig
+from difnav_policy.model.goal_head import LandmarkPointerHead
+from difnav_sim.bench_navigation import box
+from difnav_sim.scenes.scene import SceneAnnotations, SceneObject
+
+from test_model import feature_batch, tiny_policy
+from test_train import episode, small_config
+
+torch.set_num_threads(1)
+
+FRIDGE = SceneObject(id="o0", type="fridge", colour=[200, 205, 210], room="r0",
+                     position=[8.0, 5.0, 0.9], size=[0.7, 0.7, 1.8])
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    """A dataset folder with one scene, "room": a 10 x 10 m room, a fridge at (8, 5) and a wall
+    from (4.5, 0) to (5, 4)."""
+    root = tmp_path_factory.mktemp("dataset")
+    parts = [box((0, 0, -0.2), (10, 10, 0)), box((0, 0, 0), (0.1, 10, 2.5)), box((9.9, 0, 0), (10, 10, 2.5)),
+             box((0, 0, 0), (10, 0.1, 2.5)), box((0, 9.9, 0), (10, 10, 2.5)), box((4.5, 0, 0), (5, 4, 2.5)),
+             box((7.65, 4.65, 0), (8.35, 5.35, 1.8))]
+    folder = root / "scenes" / "room"
+    folder.mkdir(parents=True)
+    trimesh.util.concatenate(parts).export(folder / "room.glb")
+    (folder / "room.json").write_text(
+        SceneAnnotations(scene_id="room", category="open_area", objects=[FRIDGE]).to_json())
+    return root
+
+
+def record_at(poses, goal, scene_id="room"):
+    rec = episode(0, np.random.default_rng(0), decisions=len(poses))
+    for d, pose in zip(rec.decisions, poses):
+        d.pose = tuple(pose)
+    return dataclasses.replace(rec, scene_id=scene_id, goal=np.asarray(goal, dtype=np.float64))
+
+
+def test_targets_locate_the_named_fridge_where_it_is_in_sight(dataset):
+    poses = [(2.0, 5.0, 0.0, 0.0), (2.0, 5.0, 0.0, math.pi / 2), (3.0, 1.0, 0.0, 0.0)]
+    near_fridge = record_at(poses, [7.0, 5.0, 0.0])
+    a_room = record_at(poses, [2.0, 2.0, 0.0])
+    attach_landmarks([near_fridge, a_room], [dataset])
+    rows = near_fridge.landmark
+    assert rows.shape == (3, LANDMARK_DIM)
+    # 6 m ahead, to the fridge's centre; 5.65 m to its box; facing +y it lies to the right
+    assert rows[0].tolist() == pytest.approx([0.6, 0.0, 0.565, 1.0], abs=1e-6)
+    assert rows[1, :2].tolist() == pytest.approx([0.0, -0.6], abs=1e-6) and rows[1, 3] == 1.0
+    assert rows[2, 3] == 0.0  # behind the wall
+    assert not a_room.landmark.any()  # a goal that names only the room: no landmark
+
+
+def test_a_scene_the_folders_lack_is_a_clear_error(dataset, tmp_path):
+    with pytest.raises(ValueError, match="scene 'elsewhere' is in none of"):
+        attach_landmarks([record_at([(2.0, 5.0, 0.0, 0.0)], [7.0, 5.0, 0.0], "elsewhere")], [dataset])
+    with pytest.raises(ValueError, match="scene folders not found"):
+        attach_landmarks([], [tmp_path / "missing"])
+    with pytest.raises(ValueError, match="dataset folders"):
+        attach_landmarks([], [])
+
+
+def landmark_batch(b=2, seed=0):
+    batch = feature_batch(b=b, seed=seed)
+    # in sight 3 m ahead, and not in sight
+    batch["landmark"] = torch.tensor([[0.3, 0.0, 0.3, 1.0], [0.0, 0.4, 0.4, 0.0]])[:b]
+    return batch
+
+
+def test_the_pointer_learns_from_the_words_whether_and_where_the_landmark_is_in_sight():
+    """The same images, two instructions: only the words tell that the named thing is the one
+    ahead, or one that is not in sight."""
+    torch.manual_seed(0)
+    policy = tiny_policy(goal_auxiliary_weight=1.0, goal_head_kind="landmark_pointer")
+    assert isinstance(policy.goal_head, LandmarkPointerHead)
+    batch = landmark_batch()
+    for key in ("pano_rgb", "pano_depth", "history_geometry", "headings"):
+        batch[key] = batch[key][:1].expand_as(batch[key]).clone()
+    optimiser = torch.optim.Adam(policy.parameters(), lr=3e-3)
+    policy.train()
+    for _ in range(150):
+        loss = policy.goal_head.loss(policy.state_encoder.encode(batch), batch["landmark"])
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+    policy.eval()
+    with torch.no_grad():
+        prediction = policy.goal_head(policy.state_encoder.encode(batch))
+    err = LandmarkPointerHead.bearing_error_deg(prediction, batch["landmark"])
+    assert err[0].item() < 20.0 and math.isnan(err[1].item())
+    # its distance: the landmark's in sight, 10 m (GOAL_SCALE_M) when it is not
+    assert prediction[:, 2].tolist() == pytest.approx([0.3, 1.0], abs=0.1)
+    assert LandmarkPointerHead.distance_target(batch["landmark"]).tolist() == pytest.approx([0.3, 1.0])
+    with pytest.raises(ValueError, match="scene_dirs"):
+        policy.compute_loss({k: v for k, v in batch.items() if k != "landmark"})
+    with pytest.raises(ValueError, match="landmark must be"):
+        policy.goal_head.loss(policy.state_encoder.encode(batch), batch["landmark"][:, :3])
+
+
+def test_training_reads_the_targets_from_the_scene_folders(dataset, tmp_path):
+    from difnav_policy.training.train import train
+
+    poses = [(2.0, 5.0, 0.0, 0.0), (3.0, 5.0, 0.0, 0.0), (4.0, 5.0, 0.0, 0.0), (3.0, 1.0, 0.0, 0.0)]
+    bags = tmp_path / "bags"
+    for i in range(2):
+        write_episode_record(bags / f"ep{i}", record_at(poses, [7.0, 5.0, 0.0]))
+    config = dataclasses.replace(small_config(), goal_auxiliary_weight=0.5, goal_head_kind="landmark_pointer")
+    out = tmp_path / "landmark.pt"
+    train(config, [bags], out, steps=2, batch_size=4, cache_dir=tmp_path / "cache", progress=False,
+          val_bags=[bags], val_every=1, scene_dirs=(str(dataset),))
+    log = json.loads(out.with_name("landmark.log.json").read_text())
+    held = [h for h in log["losses"] if "val_loss" in h]
+    assert held and all(0.0 <= h["val_goal_bearing_deg"] <= 180.0 for h in held)
+    with pytest.raises(ValueError, match="dataset folders"):
+        train(config, [bags], tmp_path / "no_scenes.pt", steps=1, batch_size=4, cache_dir=tmp_path / "cache",
+              progress=False)
+    assert DifNavConfig(goal_head_kind="landmark_pointer").goal_head_kind == "landmark_pointer"

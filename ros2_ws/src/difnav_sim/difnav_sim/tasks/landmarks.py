@@ -1,0 +1,106 @@
+"""The goal's landmark: the thing an instruction's last clause names, and whether the agent sees it.
+
+The instruction generator (tasks/instructions.py) ends every route at "stop next to the white
+fridge", "wait at the doorway of the kitchen" or "stop in the kitchen". goal_landmark picks that
+thing from the scene annotations exactly as the generator does: the object whose box is nearest
+the goal, when within stop_radius and on the goal's floor, else a doorway within 1 m of it, else
+nothing (the clause then names only a room).
+
+LandmarkVisibility answers, for agent poses, whether the landmark is in the camera's line of
+sight: rays from the camera to a few points of the object's box (to the middle of a doorway)
+reach it before any other surface, within max_range. A training target for a policy that
+learns to find the named thing in its panorama (difnav_policy's landmark goal head); the
+simulator's observations are unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..navigation.navigability import embree_scene
+
+DOOR_RADIUS_M = 1.0
+DOOR_AIM_HEIGHT_M = 1.0  # above the door's floor: the middle of the opening
+ON_OBJECT_M = 0.05  # a ray's hit this close to the object's box lands on it
+
+
+@dataclass(frozen=True)
+class GoalLandmark:
+    kind: str  # "object" | "door"
+    position: np.ndarray  # [3] the object's box centre, or the doorway's centre at floor height
+    obj: object | None = None  # the SceneObject (kind "object")
+
+    def aim_points(self) -> np.ndarray:
+        """[K, 3] points the visibility rays aim at."""
+        if self.obj is None:
+            return (self.position + np.array([0.0, 0.0, DOOR_AIM_HEIGHT_M]))[None]
+        size = np.asarray(self.obj.size, dtype=np.float64)
+        c, s = math.cos(self.obj.yaw), math.sin(self.obj.yaw)
+        local = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.4], [0.35, 0.35, 0.3], [-0.35, 0.35, 0.3],
+                          [0.35, -0.35, 0.3], [-0.35, -0.35, 0.3]]) * size
+        world = np.stack([c * local[:, 0] - s * local[:, 1], s * local[:, 0] + c * local[:, 1], local[:, 2]], axis=1)
+        return self.position + world
+
+
+def goal_landmark(annotations, goal, stop_radius: float = 1.5) -> GoalLandmark | None:
+    """The landmark the generator names at this goal, or None (a room, or no annotations)."""
+    if annotations is None:
+        return None
+    goal = np.asarray(goal, dtype=np.float64)
+    best, best_d = None, np.inf
+    for obj in getattr(annotations, "objects", None) or ():
+        position = np.asarray(obj.position, dtype=np.float64)
+        if abs(position[2] - goal[2]) > max(1.5, obj.size[2]):
+            continue
+        footprint = 0.5 * float(np.hypot(obj.size[0], obj.size[1]))
+        d = float(np.linalg.norm(position[:2] - goal[:2])) - footprint
+        if d < best_d:
+            best, best_d = obj, d
+    if best is not None and best_d <= stop_radius:
+        return GoalLandmark("object", np.asarray(best.position, dtype=np.float64), best)
+    for door in getattr(annotations, "doors", None) or ():
+        position = np.asarray(door.position, dtype=np.float64)
+        if np.linalg.norm(position[:2] - goal[:2]) <= DOOR_RADIUS_M and abs(position[2] - goal[2]) < 1.0:
+            return GoalLandmark("door", position)
+    return None
+
+
+class LandmarkVisibility:
+    """Line-of-sight tests against one scene mesh (Embree), for many poses at once."""
+
+    def __init__(self, mesh, camera_height: float = 1.25, max_range: float = 10.0):
+        self.scene = embree_scene(mesh)
+        self.camera_height, self.max_range = float(camera_height), float(max_range)
+
+    def visible(self, landmark: GoalLandmark, poses) -> np.ndarray:
+        """[N] bool: the landmark is in sight from each (x, y, z_floor, yaw) pose."""
+        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 4)
+        eyes = poses[:, :3] + np.array([0.0, 0.0, self.camera_height])
+        aims = landmark.aim_points()
+        n, k = len(eyes), len(aims)
+        origins = np.repeat(eyes, k, axis=0)
+        offsets = np.tile(aims, (n, 1)) - origins
+        length = np.linalg.norm(offsets, axis=1)
+        directions = offsets / np.maximum(length, 1e-9)[:, None]
+        hit = self.scene.run(origins.astype(np.float32), directions.astype(np.float32),
+                             dists=np.full(len(origins), self.max_range + 1.0, dtype=np.float32), output=1)
+        tfar = np.asarray(hit["tfar"], dtype=np.float64)
+        if landmark.obj is None:
+            seen = tfar >= length - 0.1  # a doorway is an opening: nothing in the way
+        else:
+            points = origins + directions * np.minimum(tfar, self.max_range + 1.0)[:, None]
+            seen = _box_distance(landmark.obj, points) <= ON_OBJECT_M
+        seen &= length <= self.max_range
+        return seen.reshape(n, k).any(axis=1)
+
+
+def _box_distance(obj, points: np.ndarray) -> np.ndarray:
+    """[N] distances of points [N, 3] to the object's rotated box (SceneObject.distance_to, vectorised)."""
+    d = points - np.asarray(obj.position, dtype=np.float64)
+    c, s = math.cos(obj.yaw), math.sin(obj.yaw)
+    local = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]], axis=1)
+    outside = np.maximum(np.abs(local) - 0.5 * np.asarray(obj.size, dtype=np.float64), 0.0)
+    return np.linalg.norm(outside, axis=1)

@@ -1,0 +1,59 @@
+"""The goal's landmark: the generator's choice of the named thing, and line of sight to it."""
+
+import math
+
+import numpy as np
+import trimesh
+
+from difnav_sim.bench_navigation import box
+from difnav_sim.scenes.scene import Door, SceneAnnotations, SceneObject
+from difnav_sim.tasks.instructions import RouteDescriber
+from difnav_sim.tasks.landmarks import LandmarkVisibility, goal_landmark
+
+from mesh_helpers import room_mesh
+
+FRIDGE = SceneObject(id="o0", type="fridge", colour=[200, 205, 210], room="r0",
+                     position=[8.0, 5.0, 0.9], size=[0.7, 0.7, 1.8])
+DOOR = Door(id="d0", rooms=["r0", "r1"], position=[2.0, 9.9, 0.0], width=0.9)
+ANNOTATIONS = SceneAnnotations(scene_id="room", category="open_area", objects=[FRIDGE], doors=[DOOR])
+
+
+def scene_mesh():
+    """The 10 x 10 m room, the fridge's box, and a wall from (4.5, 0) to (5, 4) between the
+    lower left corner and the fridge."""
+    walls = room_mesh(walls=[((4.5, 0.0), (5.0, 4.0))])
+    fridge = box((7.65, 4.65, 0.0), (8.35, 5.35, 1.8))
+    return trimesh.util.concatenate([walls, fridge])
+
+
+def test_the_landmark_is_the_one_the_instruction_names():
+    near_fridge = [7.0, 5.0, 0.0]
+    landmark = goal_landmark(ANNOTATIONS, near_fridge)
+    assert landmark.kind == "object" and landmark.obj is FRIDGE
+    route = np.array([[2.0, 5.0, 0.0], [4.5, 5.0, 0.0], [7.0, 5.0, 0.0]])
+    stop = RouteDescriber().describe(route, ANNOTATIONS).events[-1]
+    assert stop.target == "object" and stop.landmark.endswith("fridge")
+    at_door = goal_landmark(ANNOTATIONS, [2.0, 9.3, 0.0])
+    assert at_door.kind == "door" and np.allclose(at_door.aim_points(), [[2.0, 9.9, 1.0]])
+    assert goal_landmark(ANNOTATIONS, [2.0, 2.0, 0.0]) is None  # a room: nothing is named
+    assert goal_landmark(None, near_fridge) is None
+    upstairs = [7.0, 5.0, 3.0]  # over the fridge, a floor up
+    assert goal_landmark(ANNOTATIONS, upstairs) is None
+
+
+def test_line_of_sight_to_the_fridge_is_blocked_by_the_wall_and_the_range():
+    visibility = LandmarkVisibility(scene_mesh(), camera_height=1.25, max_range=10.0)
+    landmark = goal_landmark(ANNOTATIONS, [7.0, 5.0, 0.0])
+    poses = np.array([
+        [2.0, 5.0, 0.0, 0.0],  # open floor, 6 m from the fridge
+        [2.0, 5.0, 0.0, math.pi],  # the same place facing away: a panorama sees all round
+        [6.5, 1.0, 0.0, 0.0],  # beside the wall, clear view
+        [3.0, 1.0, 0.0, 0.0],  # behind the wall
+    ])
+    assert visibility.visible(landmark, poses).tolist() == [True, True, True, False]
+    short = LandmarkVisibility(scene_mesh(), max_range=3.0)
+    assert short.visible(landmark, poses[:1]).tolist() == [False]  # 6 m is out of range
+    door = goal_landmark(ANNOTATIONS, [2.0, 9.3, 0.0])
+    # the doorway's aim point lies in the wall of this closed test room: the wall itself is hit
+    # 0.05 m short of it, which still counts as the opening reached
+    assert visibility.visible(door, [[2.0, 7.0, 0.0, 0.0], [6.0, 0.5, 0.0, 0.0]]).tolist() == [True, False]
