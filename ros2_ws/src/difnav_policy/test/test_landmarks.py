@@ -79,12 +79,15 @@ def landmark_batch(b=2, seed=0):
     return batch
 
 
-def test_the_pointer_learns_from_the_words_whether_and_where_the_landmark_is_in_sight():
+@pytest.mark.parametrize("view_features", [False, True])
+def test_the_pointer_learns_from_the_words_whether_and_where_the_landmark_is_in_sight(view_features):
     """The same images, two instructions: only the words tell that the named thing is the one
     ahead, or one that is not in sight."""
     torch.manual_seed(0)
-    policy = tiny_policy(goal_auxiliary_weight=1.0, goal_head_kind="landmark_pointer")
+    policy = tiny_policy(goal_auxiliary_weight=1.0, goal_head_kind="landmark_pointer",
+                         goal_head_view_features=view_features)
     assert isinstance(policy.goal_head, LandmarkPointerHead)
+    assert (policy.goal_head.feature_proj is not None) == view_features
     batch = landmark_batch()
     for key in ("pano_rgb", "pano_depth", "history_geometry", "headings"):
         batch[key] = batch[key][:1].expand_as(batch[key]).clone()
@@ -103,6 +106,10 @@ def test_the_pointer_learns_from_the_words_whether_and_where_the_landmark_is_in_
     # its distance: the landmark's in sight, 10 m (GOAL_SCALE_M) when it is not
     assert prediction[:, 2].tolist() == pytest.approx([0.3, 1.0], abs=0.1)
     assert LandmarkPointerHead.distance_target(batch["landmark"]).tolist() == pytest.approx([0.3, 1.0])
+    if view_features:
+        policy.zero_grad()
+        policy.goal_head.loss(policy.state_encoder.encode(batch), batch["landmark"]).backward()
+        assert policy.goal_head.feature_proj[1].weight.grad.abs().sum() > 0  # it reads the raw features
     with pytest.raises(ValueError, match="scene_dirs"):
         policy.compute_loss({k: v for k, v in batch.items() if k != "landmark"})
     with pytest.raises(ValueError, match="landmark must be"):

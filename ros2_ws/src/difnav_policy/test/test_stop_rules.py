@@ -154,3 +154,17 @@ def test_calibration_tells_a_head_that_tracks_the_goal_from_one_that_does_not():
     assert c["distance_head_m"]["median_far_m"] == pytest.approx(8.5)
     assert abs(c["goal_head_m"]["r"]) < 0.9 and c["goal_head_m"]["median_far_m"] == pytest.approx(0.55)
     assert "goal_head_m" not in calibration([episode([decision(8.0, 0.8), decision(1.0, 0.1)])])
+
+
+def test_rates_per_kind_of_stop_clause():
+    from difnav_policy.evaluation.stop_rules import by_landmark_kind
+
+    stops_near = episode([decision(6.0, 0.5), decision(2.0, 0.1)], trajectory="a")
+    stops_far = episode([decision(6.0, 0.1), decision(2.0, 0.1)], trajectory="b")
+    never_near = episode([decision(6.0, 0.5)], trajectory="c")
+    kinds = {stops_near["episode_id"]: "object", stops_far["episode_id"]: "object",
+             never_near["episode_id"]: "room"}
+    out = by_landmark_kind([stops_near, stops_far, never_near, episode([decision(1.0, 0.1)], trajectory="x")],
+                           StopRule("score", 0.15), kinds)
+    assert out == {"object": {"episodes": 2, "SR": 50.0, "ceiling": 100.0},
+                   "room": {"episodes": 1, "SR": 0.0, "ceiling": 0.0}}

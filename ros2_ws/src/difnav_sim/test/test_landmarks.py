@@ -57,3 +57,21 @@ def test_line_of_sight_to_the_fridge_is_blocked_by_the_wall_and_the_range():
     # the doorway's aim point lies in the wall of this closed test room: the wall itself is hit
     # 0.05 m short of it, which still counts as the opening reached
     assert visibility.visible(door, [[2.0, 7.0, 0.0, 0.0], [6.0, 0.5, 0.0, 0.0]]).tolist() == [True, False]
+
+
+def test_the_kind_of_every_episodes_stop_clause(tmp_path):
+    from difnav_sim.tasks.episode import Episode, R2RDataset
+    from difnav_sim.tasks.landmarks import episode_landmark_kinds
+
+    (tmp_path / "room").mkdir()
+    (tmp_path / "room" / "room.json").write_text(ANNOTATIONS.to_json())
+
+    def at(episode_id, goal, scene_file="room/room.glb"):
+        return Episode(episode_id=episode_id, trajectory_id="t", scene_id="room", start_position=np.zeros(3),
+                       start_yaw=0.0, goal_position=np.array(goal), success_radius=3.0, geodesic_distance=5.0,
+                       instruction="go", instruction_tokens=[], reference_path=np.zeros((2, 3)),
+                       scene_file=scene_file)
+
+    dataset = R2RDataset([at("1", [7.0, 5.0, 0.0]), at("2", [2.0, 9.3, 0.0]), at("3", [2.0, 2.0, 0.0]),
+                          at("4", [7.0, 5.0, 0.0], "elsewhere/elsewhere.glb")], scenes_dir=tmp_path)
+    assert episode_landmark_kinds(dataset) == {"1": "object", "2": "door", "3": "room", "4": "room"}

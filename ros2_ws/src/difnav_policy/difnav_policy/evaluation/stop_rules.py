@@ -209,6 +209,19 @@ def default_rules(episodes: list[dict]) -> list[StopRule]:
     return rules + ([StopRule("own", 0.5)] if "own" in have else [])
 
 
+def by_landmark_kind(episodes: list[dict], rule: StopRule, kinds: dict[str, str]) -> dict[str, dict]:
+    """SR and ceiling of a rule per kind of stop clause (difnav_sim.tasks.landmarks'
+    episode_landmark_kinds: "object", "door", "room"); episodes without a kind are left out."""
+    out = {}
+    for kind in sorted(set(kinds.values())):
+        members = [e for e in episodes if kinds.get(str(e["episode_id"])) == kind]
+        if members:
+            out[kind] = {"episodes": len(members),
+                         "SR": 100.0 * sum(replay(e, rule)["success"] for e in members) / len(members),
+                         "ceiling": oracle_rate(members)}
+    return out
+
+
 def load_traces(path: Path) -> list[dict]:
     try:
         data = json.loads(Path(path).read_text())
@@ -280,6 +293,10 @@ def main(argv=None) -> int:
                         help="stop_traces.json of in_process eval --never-stop --trace runs (several: "
                              "other sampler seeds of the same episodes, pooled)")
     parser.add_argument("--out", type=Path, default=None, help="write stop_rules.md/json and the PNG here")
+    parser.add_argument("--dataset", type=Path, default=None,
+                        help="the dataset the traces ran on: adds the own and the best rule's SR per kind of "
+                             "stop clause (an object, a doorway, a room)")
+    parser.add_argument("--split", default="train", help="with --dataset: the traces' split (default train)")
     args = parser.parse_args(argv)
     try:
         runs = [load_traces(path) for path in args.traces]
@@ -289,7 +306,9 @@ def main(argv=None) -> int:
     if any(other != ids[0] for other in ids[1:]):
         parser.error("the trace files hold different episodes; pool only seeds of the same episodes")
     episodes = [e for run in runs for e in run]
-    results = sorted((evaluate_runs(runs, rule) for rule in default_rules(episodes)), key=lambda r: -r["SR"])
+    scored = sorted(((evaluate_runs(runs, rule), rule) for rule in default_rules(episodes)),
+                    key=lambda pair: -pair[0]["SR"])
+    results = [result for result, _ in scored]
     table = markdown(results, oracle_rate(episodes))
     for signal, c in calibration(episodes).items():
         table += (f"\n{signal}: r {c['r']:.2f} with the true distance; median prediction "
@@ -302,6 +321,16 @@ def main(argv=None) -> int:
     if all(np.isfinite(signal_values(e["decisions"], "own")).all() for e in episodes):
         table += "\nOwn rule's first firing, episodes: " + ", ".join(
             f"{k.replace('_', ' ')} {v}" for k, v in first_firing(episodes, StopRule("own", 0.5)).items()) + "."
+    if args.dataset is not None:
+        from difnav_sim.tasks.dataset import split_path
+        from difnav_sim.tasks.episode import load_r2r
+        from difnav_sim.tasks.landmarks import episode_landmark_kinds
+
+        kinds = episode_landmark_kinds(load_r2r(split_path(args.dataset, args.split)))
+        for rule in dict.fromkeys([StopRule("own", 0.5), scored[0][1]]):
+            table += f"\nBy stop clause, {rule.name}: " + "; ".join(
+                f"{kind} {v['SR']:.1f} (ceiling {v['ceiling']:.1f}, {v['episodes']} episodes)"
+                for kind, v in by_landmark_kind(episodes, rule, kinds).items()) + "."
     if len(runs) > 1:
         table += f"\n{len(runs)} runs pooled; per run, the best rule: " + ", ".join(
             f"{v:.1f}" for v in results[0]["SR_runs"])

@@ -166,6 +166,9 @@ class DifNavConfig:
             "landmark_pointer": the same pointer aimed at the thing the instruction's last
             clause names, or "not in sight"; trained on the batch key "landmark" (the dataset's
             scenes give it: TrainConfig.scene_dirs), and its distance is the landmark's.
+        goal_head_view_features: Pointer heads only: each view's query also reads that view's
+            frozen RGB features through the head's own projection, not only the view token the
+            encoder shaped for the waypoint. Default False.
     """
 
     # Observation (what a checkpoint expects from the simulator or robot).
@@ -238,6 +241,7 @@ class DifNavConfig:
     goal_auxiliary_weight: float = 0.0
     goal_mlp: tuple[int, ...] = (64,)
     goal_head_kind: str = "mlp"
+    goal_head_view_features: bool = False
     stop_signal: str = "distance_head"
     goal_stop_m: float = 2.0
     stop_consecutive: int = 1

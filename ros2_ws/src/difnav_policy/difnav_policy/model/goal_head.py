@@ -56,12 +56,17 @@ def _wrap(angle: torch.Tensor) -> torch.Tensor:
     return torch.remainder(angle + math.pi, 2 * math.pi) - math.pi
 
 
-def build_goal_head(config: DifNavConfig) -> "GoalHead | GoalPointerHead | None":
-    """The config's goal head; None at goal_auxiliary_weight 0 (the paper's model)."""
+def build_goal_head(config: DifNavConfig, rgb_dim: int | None = None) -> "GoalHead | GoalPointerHead | None":
+    """The config's goal head; None at goal_auxiliary_weight 0 (the paper's model). rgb_dim: the
+    frozen RGB features' width, for the pointers that read them (goal_head_view_features)."""
     if config.goal_auxiliary_weight <= 0:
         return None
-    heads = {"mlp": GoalHead, "view_pointer": GoalPointerHead, "landmark_pointer": LandmarkPointerHead}
-    return heads[config.goal_head_kind](config)
+    if config.goal_head_kind == "mlp":
+        return GoalHead(config)
+    if config.goal_head_view_features and rgb_dim is None:
+        raise ValueError("goal_head_view_features needs the RGB features' width (rgb_dim)")
+    pointer = GoalPointerHead if config.goal_head_kind == "view_pointer" else LandmarkPointerHead
+    return pointer(config, rgb_dim if config.goal_head_view_features else None)
 
 
 class GoalHead(nn.Module):
@@ -115,13 +120,17 @@ class GoalPointerHead(nn.Module):
     """The goal as a pointer over the current panorama's views (goal_head_kind "view_pointer")."""
 
     target_key = "goal"
+    squash = staticmethod(torch.tanh)  # the offset within a view, as a fraction of half a view
     bearing_error_deg = staticmethod(GoalHead.bearing_error_deg)
     distance_target = staticmethod(GoalHead.distance_target)
 
-    def __init__(self, config: DifNavConfig):
+    def __init__(self, config: DifNavConfig, rgb_dim: int | None = None):
         super().__init__()
         d = config.hidden_size
         self.state_proj = nn.Linear(d, d)
+        # Its own reading of each view's frozen RGB features (goal_head_view_features), beside the
+        # view token that the encoder shaped for the waypoint.
+        self.feature_proj = None if rgb_dim is None else nn.Sequential(nn.LayerNorm(rgb_dim), nn.Linear(rgb_dim, d))
         self.norm_q = nn.LayerNorm(d)
         self.norm_kv = nn.LayerNorm(d)
         self.attend = nn.MultiheadAttention(d, config.num_heads, dropout=config.dropout, batch_first=True)
@@ -130,12 +139,16 @@ class GoalPointerHead(nn.Module):
     def views(self, encoded: EncodedState) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Per view [B, V]: the logit that the goal lies in it, its bearing [rad] and distance / GOAL_SCALE_M."""
         query = encoded.panorama + self.state_proj(encoded.state)[:, None]
+        if self.feature_proj is not None:
+            if encoded.view_features is None:
+                raise ValueError("this goal head reads the views' RGB features; the encoded state has none")
+            query = query + self.feature_proj(encoded.view_features.float())
         kv = self.norm_kv(encoded.instruction)
         attn, _ = self.attend(self.norm_q(query), kv, kv, key_padding_mask=encoded.instruction_pad,
                               need_weights=False)
         out = self.per_view(query + attn)
         half_view = math.pi / encoded.headings.shape[1]
-        bearing = encoded.headings.float() + half_view * torch.tanh(out[..., 1])
+        bearing = encoded.headings.float() + half_view * self.squash(out[..., 1])
         return out[..., 0], bearing, torch.sigmoid(out[..., 2])
 
     def forward(self, encoded: EncodedState) -> torch.Tensor:
@@ -163,9 +176,12 @@ class LandmarkPointerHead(GoalPointerHead):
     (forward, left, distance) / GOAL_SCALE_M and 1.0 where in sight (data.landmarks)."""
 
     target_key = "landmark"
+    # A saturated tanh stops the offset's gradient for good (seen with goal_head_view_features: the
+    # offset stuck at a view's edge); softsign's tail decays polynomially and recovers.
+    squash = staticmethod(F.softsign)
 
-    def __init__(self, config: DifNavConfig):
-        super().__init__(config)
+    def __init__(self, config: DifNavConfig, rgb_dim: int | None = None):
+        super().__init__(config, rgb_dim)
         self.unseen = mlp((config.hidden_size, *config.goal_mlp, 1))
 
     def choices(self, encoded: EncodedState) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:

@@ -72,7 +72,7 @@ class DifNavPolicy(nn.Module):
         # Not in the paper (config.stop_encoder): the distance head's own state encoder.
         self.stop_encoder = StateEncoder(config, rgb_dim, depth_dim) if config.stop_encoder else None
         # Training-only auxiliary head; absent (and so not in the state_dict) at weight 0.
-        self.goal_head = build_goal_head(config)
+        self.goal_head = build_goal_head(config, rgb_dim)
         spacing = 1.1 * config.waypoint_spacing
         self.register_buffer("action_min", torch.full((config.horizon, 2), -spacing))
         self.register_buffer("action_max", torch.full((config.horizon, 2), spacing))

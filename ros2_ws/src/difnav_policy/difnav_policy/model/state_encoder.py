@@ -92,6 +92,7 @@ class EncodedState:
     headings: torch.Tensor  # [B, V] their headings relative to the agent's +x [rad], left positive
     instruction: torch.Tensor  # [B, L, D] W_hat
     instruction_pad: torch.Tensor  # [B, L] True where a token is padding
+    view_features: torch.Tensor | None = None  # [B, V, Drgb] the current panorama's frozen RGB features
 
 
 class StateEncoder(nn.Module):
@@ -230,4 +231,4 @@ class StateEncoder(nn.Module):
         instr_pad = ~batch["instr_mask"].bool()
         for layer in self.cross_layers:
             pano, traj = layer(pano, traj, traj_pad, instr, instr_pad)
-        return EncodedState(self.out_norm(traj[:, 0]), pano, headings, instr, instr_pad)
+        return EncodedState(self.out_norm(traj[:, 0]), pano, headings, instr, instr_pad, rgb[:, 0])

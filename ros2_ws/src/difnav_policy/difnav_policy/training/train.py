@@ -110,7 +110,7 @@ def load_training_data(policy: DifNavPolicy, bag_dirs: Sequence[str | os.PathLik
     without a labelled decision are left out. depth_cnn: a frozen depth CNN that encodes each
     episode's depth views as it is read (EpisodeFeatures.encode_depth). scene_dirs: the
     datasets the bags were recorded in, for the goal landmark's targets, which only a
-    landmark-pointer goal head reads (data.landmarks)."""
+    landmark-pointer goal head's loss reads (data.landmarks); without them the samples have none."""
     cfg = policy.config
     cache = FeatureCache(policy, cache_dir)
     bags, records, features, samples = [], [], [], []
@@ -143,7 +143,7 @@ def load_training_data(policy: DifNavPolicy, bag_dirs: Sequence[str | os.PathLik
                          "bag with a labelled decision")
     log.info("%d samples from %d bags (feature cache %s: %d hits, %d computed)", len(samples),
              len(bags), cache.cache_dir, cache.hits, cache.misses)
-    if getattr(policy.goal_head, "target_key", None) == "landmark":
+    if scene_dirs and reads_landmarks(policy):
         attach_landmarks(records, scene_dirs)
     dataset = PolicySampleDataset(records, features, samples, cfg.effective_history_len)
     return TrainingData(bags, records, features, samples, dataset)
@@ -151,6 +151,11 @@ def load_training_data(policy: DifNavPolicy, bag_dirs: Sequence[str | os.PathLik
 
 # ----------------------------------------------------------------------------------------------
 # Training
+
+
+def reads_landmarks(policy: DifNavPolicy) -> bool:
+    """Whether the policy's loss needs the goal landmark's targets (TrainConfig.scene_dirs)."""
+    return getattr(policy.goal_head, "target_key", None) == "landmark"
 
 
 def trains_distance(policy: DifNavPolicy) -> bool:
@@ -353,6 +358,9 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
                                 distance_loss_weight=float(settings.distance_loss_weight))
     policy.to(dev)
 
+    if reads_landmarks(policy) and not settings.scene_dirs:
+        raise ValueError("goal_head_kind 'landmark_pointer' trains on the goal landmark's targets: give the "
+                         "dataset folders the bags were recorded in (TrainConfig.scene_dirs, --scene-dirs)")
     depth_cnn = None
     if settings.freeze_depth_cnn:
         depth_cnn = frozen_depth_cnn(policy, trained=init is not None or resume_state is not None,

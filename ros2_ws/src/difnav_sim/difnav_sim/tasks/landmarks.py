@@ -104,3 +104,19 @@ def _box_distance(obj, points: np.ndarray) -> np.ndarray:
     local = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]], axis=1)
     outside = np.maximum(np.abs(local) - 0.5 * np.asarray(obj.size, dtype=np.float64), 0.0)
     return np.linalg.norm(outside, axis=1)
+
+
+def episode_landmark_kinds(dataset) -> dict[str, str]:
+    """Episode id -> what the instruction's stop clause names: "object", "door" or "room", for
+    every episode of an R2RDataset (its scenes' annotations, read beside each mesh)."""
+    from ..scenes.scene import SceneAnnotations
+
+    annotations: dict[str, object] = {}
+    kinds = {}
+    for episode in dataset.episodes:
+        path = dataset.scene_path(episode).with_suffix(".json")
+        if path not in annotations:
+            annotations[path] = SceneAnnotations.from_json(path.read_text()) if path.is_file() else None
+        landmark = goal_landmark(annotations[path], episode.goal_position)
+        kinds[episode.episode_id] = "room" if landmark is None else landmark.kind
+    return kinds
