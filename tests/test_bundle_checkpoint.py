@@ -60,3 +60,10 @@ def test_bundling_a_goal_head_stop(tmp_path):
         with pytest.raises(SystemExit):
             main([str(bad_source), "--goal-stop", *bad, "--out", str(tmp_path / "bad.pt")])
     assert not (tmp_path / "bad.pt").exists()
+    assert main([str(source), "--goal-stop", "1.5", "2", "--goal-stop-fallback", "8", "--out", str(out)]) == 0
+    bundled, _ = load_checkpoint(out)
+    assert (bundled.config.goal_stop_fallback, bundled.config.goal_seen_m) == (True, 8.0)
+    for bad in (["--goal-stop-fallback", "8"], ["--goal-stop", "1.5", "2", "--goal-stop-fallback", "0"]):
+        with pytest.raises(SystemExit):
+            main([str(source), *bad, "--out", str(tmp_path / "bad.pt")])
+    assert not (tmp_path / "bad.pt").exists()

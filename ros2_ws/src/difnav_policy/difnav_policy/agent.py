@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from .checkpoint import observation_spec
+from .episode_stop import EpisodeStop
 from .history import HistoryBuffer, build_policy_batch
 from .model.policy import DifNavPolicy
 
@@ -119,7 +120,8 @@ class NavigatorAgent:
         self.goal: np.ndarray | None = None
         self._instr = None
         self.step = 0
-        self._stop_run = 0
+        self._stop = EpisodeStop(self.config.stop_consecutive, self.config.goal_stop_fallback,
+                                 self.config.goal_seen_m)
         self.path_distance = 0.0
         self._last_position: np.ndarray | None = None
         self.invalid_depth_count = 0
@@ -142,7 +144,7 @@ class NavigatorAgent:
         self._instr = {"tokens": enc["tokens"][0], "mask": enc["mask"][0]}
         self.history.reset()
         self.step = 0
-        self._stop_run = 0
+        self._stop.reset()
         self.path_distance = 0.0
         self._last_position = None
         self.invalid_depth_count = 0
@@ -213,17 +215,18 @@ class NavigatorAgent:
         chosen = out.chosen[0].cpu().numpy().astype(np.float64)
         first = out.samples[0, :, 0].cpu().numpy().astype(np.float64)
         turn = None if out.turn is None else float(out.turn[0])
-        # config.stop_consecutive: the stop signal must stay below its threshold for a run of decisions
-        self._stop_run = self._stop_run + 1 if bool(out.stop[0]) else 0
+        goal_distance = math.nan if out.goal_distance is None else float(out.goal_distance[0])
+        head_stop = out.distance_head_stop is not None and bool(out.distance_head_stop[0])
+        stop = self._stop.update(bool(out.stop[0]), head_stop, goal_distance)
         return Decision(
             waypoint_world=agent_to_world(chosen[0], pose),
             samples_world=agent_to_world(first, pose),
-            stop=self._stop_run >= self.config.stop_consecutive,
+            stop=stop,
             predicted_distance=float(out.stop_score[0]),
             threshold=float(out.threshold),
             latency_s=time.perf_counter() - t0,
             waypoint_agent=chosen,
             predicted_distance_m=float(out.predicted_distance[0]),
             heading_world=goal_heading(chosen[0], pose, turn),
-            goal_distance_m=math.nan if out.goal_distance is None else float(out.goal_distance[0]),
+            goal_distance_m=goal_distance,
         )

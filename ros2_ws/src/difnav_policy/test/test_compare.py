@@ -88,3 +88,10 @@ def test_rule_b_replays_the_same_traces_with_another_stop(tmp_path, capsys):
     assert "| SR | 50.0 | 83.3 | +33.3 |" in out
     with pytest.raises(SystemExit):
         main(["--a", str(path), "--b", str(path), "--rule-b", "nonsense", "1.0", "1"])
+    # found at every decision (6 m is below 7 m): the fallback never takes over, the same episodes
+    assert main(["--a", str(path), "--b", str(path), "--rule-b", "goal_head_m", "1.0", "1",
+                 "--rule-b-fallback", "7", "--resamples", "100"]) == 0
+    out = capsys.readouterr().out
+    assert "goal_head_m < 1 m, else own until goal_head_m < 7 m" in out and "| SR | 50.0 | 83.3 | +33.3 |" in out
+    with pytest.raises(SystemExit):
+        main(["--a", str(path), "--b", str(path), "--rule-b-fallback", "7"])

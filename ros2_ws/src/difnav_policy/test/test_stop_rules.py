@@ -168,3 +168,16 @@ def test_rates_per_kind_of_stop_clause():
                            StopRule("score", 0.15), kinds)
     assert out == {"object": {"episodes": 2, "SR": 50.0, "ceiling": 100.0},
                    "room": {"episodes": 1, "SR": 0.0, "ceiling": 0.0}}
+
+
+def test_a_landmark_rule_falls_back_to_the_own_stop_until_the_landmark_is_found():
+    def d(true_m, goal_m, own):
+        return {**decision(true_m, 0.5, goal_m), "policy_stop": own}
+
+    room = episode([d(6.0, 10.0, False), d(2.5, 10.0, True), d(1.0, 10.0, False)])
+    fridge = episode([d(6.0, 10.0, False), d(5.0, 6.0, True), d(2.0, 1.0, False)], trajectory="f")
+    landmark = StopRule("goal_head_m", 1.5, fallback=True, seen_m=9.0)
+    assert first_stop(room["decisions"], landmark) == 1  # never found: the own stop at 2.5 m
+    assert first_stop(fridge["decisions"], landmark) == 2  # found at 6 m: only the landmark decides
+    assert first_stop(fridge["decisions"], StopRule("own", 0.5)) == 1
+    assert "else own until goal_head_m < 9 m" in landmark.name

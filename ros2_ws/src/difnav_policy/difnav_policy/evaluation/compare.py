@@ -155,6 +155,9 @@ def main(argv=None) -> int:
     parser.add_argument("--rule-b", nargs=3, default=None, metavar=("SIGNAL", "THRESHOLD", "DECISIONS"),
                         help="replay B with this stop rule (stop_rules' signals, e.g. goal_head_m 1.5 2) "
                              "instead of its own")
+    parser.add_argument("--rule-b-fallback", type=float, default=None, metavar="SEEN_M",
+                        help="with --rule-b: B's own stop also ends an episode while its goal head's distance "
+                             "has not yet been below SEEN_M (goal_stop_fallback, episode_stop.py)")
     parser.add_argument("--out", type=Path, default=None, help="write compare.md and compare.json here")
     args = parser.parse_args(argv)
     if args.resamples < 1:
@@ -163,7 +166,10 @@ def main(argv=None) -> int:
         rule_b = None
         if args.rule_b is not None:
             signal, threshold, decisions = args.rule_b
-            rule_b = StopRule(signal, float(threshold), int(decisions))
+            fallback = {} if args.rule_b_fallback is None else {"fallback": True, "seen_m": args.rule_b_fallback}
+            rule_b = StopRule(signal, float(threshold), int(decisions), **fallback)
+        elif args.rule_b_fallback is not None:
+            raise ValueError("--rule-b-fallback modifies --rule-b: give both")
         result = compare([load_traces(p) for p in args.a], [load_traces(p) for p in args.b],
                          resamples=args.resamples, rule_b=rule_b)
     except (OSError, ValueError) as error:

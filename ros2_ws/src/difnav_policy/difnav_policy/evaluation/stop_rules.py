@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import rankdata
 
+from ..episode_stop import EpisodeStop
 from .report import wilson_interval
 
 SIGNALS = ("score", "distance_head_m", "goal_head_m", "mean_m", "own")
@@ -40,11 +41,15 @@ SIGNALS = ("score", "distance_head_m", "goal_head_m", "mean_m", "own")
 
 @dataclass(frozen=True)
 class StopRule:
-    """Stop when `signal` < threshold at `consecutive` decisions in a row."""
+    """Stop when `signal` < threshold at `consecutive` decisions in a row; with `fallback`, also
+    where the checkpoint's own stop fires while the goal head's distance has not yet been below
+    seen_m (episode_stop.EpisodeStop, the rule the agent runs with goal_stop_fallback)."""
 
     signal: str
     threshold: float
     consecutive: int = 1
+    fallback: bool = False
+    seen_m: float = 9.0
 
     def __post_init__(self):
         if self.signal not in SIGNALS:
@@ -58,7 +63,8 @@ class StopRule:
         if self.signal == "own":
             return f"own rule (the checkpoint's){run}"
         unit = "" if self.signal == "score" else " m"
-        return f"{self.signal} < {self.threshold:g}{unit}{run}"
+        fallback = f", else own until goal_head_m < {self.seen_m:g} m" if self.fallback else ""
+        return f"{self.signal} < {self.threshold:g}{unit}{run}{fallback}"
 
 
 def signal_values(decisions: list[dict], signal: str) -> np.ndarray:
@@ -79,10 +85,11 @@ def signal_values(decisions: list[dict], signal: str) -> np.ndarray:
 def first_stop(decisions: list[dict], rule: StopRule) -> int | None:
     """Index of the decision where the rule stops the episode (None: it never fires)."""
     below = signal_values(decisions, rule.signal) < rule.threshold  # NaN compares False
-    run = 0
+    own = signal_values(decisions, "own") < 0.5 if rule.fallback else np.zeros(len(decisions), bool)
+    goal = signal_values(decisions, "goal_head_m") if rule.fallback else np.full(len(decisions), np.nan)
+    episode = EpisodeStop(rule.consecutive, rule.fallback, rule.seen_m)
     for i, fires in enumerate(below):
-        run = run + 1 if fires else 0
-        if run >= rule.consecutive:
+        if episode.update(bool(fires), bool(own[i]), float(goal[i])):
             return i
     return None
 
@@ -206,6 +213,8 @@ def default_rules(episodes: list[dict]) -> list[StopRule]:
              "mean_m": [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]}
     rules = [StopRule(signal, t, k) for signal in SIGNALS if signal in have and signal != "own"
              for k in (1, 2) for t in grids[signal]]
+    if {"goal_head_m", "own"} <= have:  # a landmark head's stop, the own one where it has found nothing
+        rules += [StopRule("goal_head_m", t, k, fallback=True) for k in (1, 2) for t in grids["goal_head_m"]]
     return rules + ([StopRule("own", 0.5)] if "own" in have else [])
 
 

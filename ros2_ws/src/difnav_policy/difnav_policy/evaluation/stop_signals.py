@@ -43,7 +43,7 @@ def decision_signals(policy, packed: PackedSamples, batch_size: int = 256,
     for start in tqdm(starts, desc="stop signals", unit="batch", disable=not progress):
         batch = packed.batch(torch.arange(start, min(start + batch_size, len(packed))))
         encoded = policy.state_encoder.encode(policy._to_device(batch))
-        metres, score, stop, _, goal = policy.stop_decision(batch, encoded)
+        metres, score, stop, _, goal, _ = policy.stop_decision(batch, encoded)
         out["stop_score"].append(score.cpu().numpy())
         out["predicted_distance_m"].append(metres.cpu().numpy())
         out["goal_distance_m"].append(np.full(len(score), np.nan) if goal is None else goal.cpu().numpy())

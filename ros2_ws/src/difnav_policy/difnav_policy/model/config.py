@@ -160,6 +160,12 @@ class DifNavConfig:
         goal_stop_m: Stop radius [m] of stop_signal "goal_head".
         stop_consecutive: The stop fires only after its signal has been below the threshold at
             this many decisions in a row (1: at the first; the agent counts).
+        goal_stop_fallback: Not in the paper; with stop_signal "goal_head" and a landmark goal
+            head: the distance head's own stop also ends the episode while the goal head has not
+            yet placed the landmark within goal_seen_m (an instruction that names only a room,
+            a landmark not yet in sight; episode_stop.py). Default False.
+        goal_seen_m: The goal head's distance [m] below which the landmark counts as found, for
+            goal_stop_fallback. Default 9.0 (the head reports 10 m for "not in sight").
         goal_head_kind: "mlp" (default): the goal head reads S_t alone. "view_pointer": it
             chooses the view the goal lies in, each current view token attending to the
             instruction, and reads the offset and distance from that view (model/goal_head.py).
@@ -245,6 +251,8 @@ class DifNavConfig:
     stop_signal: str = "distance_head"
     goal_stop_m: float = 2.0
     stop_consecutive: int = 1
+    goal_stop_fallback: bool = False
+    goal_seen_m: float = 9.0
 
     def __post_init__(self) -> None:
         self.rgb_hw = tuple(int(x) for x in self.rgb_hw)
@@ -298,6 +306,11 @@ class DifNavConfig:
             raise ValueError(f"goal_auxiliary_weight must be a finite number >= 0, got {self.goal_auxiliary_weight}")
         if self.stop_signal == "goal_head" and self.goal_auxiliary_weight <= 0:
             raise ValueError("stop_signal 'goal_head' needs a goal head (goal_auxiliary_weight > 0)")
+        if self.goal_stop_fallback and self.stop_signal != "goal_head":
+            raise ValueError("goal_stop_fallback falls back from the goal head's stop to the distance head's: "
+                             "it needs stop_signal 'goal_head'")
+        if not (self.goal_seen_m > 0 and math.isfinite(self.goal_seen_m)):
+            raise ValueError(f"goal_seen_m must be a finite number > 0, got {self.goal_seen_m}")
         if not (self.goal_stop_m > 0 and math.isfinite(self.goal_stop_m)) or self.stop_consecutive < 1:
             raise ValueError(f"goal_stop_m must be a finite number > 0 and stop_consecutive >= 1, got "
                              f"{self.goal_stop_m}, {self.stop_consecutive}")

@@ -45,6 +45,7 @@ class ActOutput:
     threshold: float
     turn: torch.Tensor | None = None  # [B] heading change [rad] (discrete head; None: face the waypoint)
     goal_distance: torch.Tensor | None = None  # [B] the goal head's distance [m] (None without one)
+    distance_head_stop: torch.Tensor | None = None  # [B] bool: the distance head's own stop, whatever the stop signal
 
 
 class DifNavPolicy(nn.Module):
@@ -229,22 +230,25 @@ class DifNavPolicy(nn.Module):
             samples = self.unnormalise_action(samples_norm)
             idx = select_sample(samples, self.config.sample_selection, generator=generator)
             chosen = samples[torch.arange(samples.shape[0], device=samples.device), idx]
-            metres, score, stop, threshold, goal_distance = self.stop_decision(batch, encoded)
+            metres, score, stop, threshold, goal_distance, head_stop = self.stop_decision(batch, encoded)
         finally:
             self.train(was_training)
-        return ActOutput(samples, chosen, metres, stop, score, threshold, goal_distance=goal_distance)
+        return ActOutput(samples, chosen, metres, stop, score, threshold, goal_distance=goal_distance,
+                         distance_head_stop=head_stop)
 
     def stop_decision(self, batch: dict[str, torch.Tensor], encoded: EncodedState):
         """(distance head's metres [B], stop score [B], stop [B] bool, threshold, goal head's
-        distance [B] or None) of one decision, by config.stop_signal; stop_consecutive is the
-        agent's."""
-        metres, score, stop = self.distance_head.decide(self.stop_logit(batch, encoded.state))
+        distance [B] or None, the distance head's own stop [B] bool) of one decision, by
+        config.stop_signal; over decisions (stop_consecutive, goal_stop_fallback) the agent's
+        EpisodeStop decides."""
+        metres, score, head_stop = self.distance_head.decide(self.stop_logit(batch, encoded.state))
+        stop = head_stop
         threshold = float(self.distance_head.threshold)
         goal_distance = self.goal_distance(encoded)
         if self.config.stop_signal == "goal_head":
             score, threshold = goal_distance, float(self.config.goal_stop_m)
             stop = score < threshold
-        return metres, score, stop, threshold, goal_distance
+        return metres, score, stop, threshold, goal_distance, head_stop
 
     def goal_distance(self, encoded: EncodedState) -> torch.Tensor | None:
         """The auxiliary goal head's straight-line distance [m], reported for stop diagnosis."""
