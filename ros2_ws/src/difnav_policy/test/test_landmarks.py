@@ -134,3 +134,24 @@ def test_training_reads_the_targets_from_the_scene_folders(dataset, tmp_path):
         train(config, [bags], tmp_path / "no_scenes.pt", steps=1, batch_size=4, cache_dir=tmp_path / "cache",
               progress=False)
     assert DifNavConfig(goal_head_kind="landmark_pointer").goal_head_kind == "landmark_pointer"
+
+
+def test_the_landmark_control_gives_stop_signals_the_true_landmark(dataset, tmp_path):
+    from difnav_policy.checkpoint import save_checkpoint
+    from difnav_policy.evaluation.stop_signals import main
+    from difnav_policy.model import DifNavPolicy
+
+    poses = [(2.0, 5.0, 0.0, 0.0), (3.0, 5.0, 0.0, 0.0), (4.0, 5.0, 0.0, 0.0), (3.0, 1.0, 0.0, 0.0)]
+    write_episode_record(tmp_path / "bags" / "ep0", record_at(poses, [7.0, 5.0, 0.0]))
+    policy = DifNavPolicy(small_config())
+    policy.fit_action_stats(torch.randn(16, 1, 2))
+    save_checkpoint(tmp_path / "a.pt", policy)
+    args = ["--bags", str(tmp_path / "bags"), "--checkpoints", str(tmp_path / "a.pt"), "--out", str(tmp_path / "out"),
+            "--cache-dir", str(tmp_path / "cache"), "--no-progress"]
+    assert main(args + ["--landmark-control", str(dataset)]) == 0
+    traces = json.loads((tmp_path / "out" / "a.json").read_text())
+    # decision 1 has no valid label (the test episode's), so steps 0, 2, 3 remain
+    assert [d["goal_distance_m"] for d in traces["episodes"][0]["decisions"]] == pytest.approx([5.65, 3.65, 10.0])
+    assert traces["options"]["landmark_control"] == [str(dataset)]
+    with pytest.raises(SystemExit):
+        main(args + ["--landmark-control", str(tmp_path / "nowhere")])

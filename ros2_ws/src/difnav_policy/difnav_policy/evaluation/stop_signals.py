@@ -10,6 +10,12 @@ those states. The true distance of a decision is the expert's geodesic distance.
 
 `python -m difnav_policy.evaluation.stop_signals --bags DIR [DIR ...] --checkpoints A.pt [B.pt ...]
 --out OUT` writes OUT/<checkpoint stem>.json per checkpoint (one feature pass serves them all).
+
+`--landmark-control DATASET [...]` is a privileged control for a stop on the named landmark: the
+goal head's distance is replaced by the true one (data.landmarks: the instruction's named
+object or doorway where it is in line of sight, 10 m where it is not or where the instruction
+names only a room), so stop_rules' goal_head_m rules give what a perfect landmark detector
+would. The datasets are those the bags were recorded in.
 """
 
 from __future__ import annotations
@@ -27,6 +33,8 @@ from tqdm import tqdm
 
 from ..checkpoint import load_checkpoint
 from ..data.features import PackedSamples, encoder_config_hash
+from ..data.landmarks import attach_landmarks
+from ..history import GOAL_SCALE_M
 from ..training.train import TrainingData, load_training_data
 
 log = logging.getLogger(__name__)
@@ -49,6 +57,14 @@ def decision_signals(policy, packed: PackedSamples, batch_size: int = 256,
         out["goal_distance_m"].append(np.full(len(score), np.nan) if goal is None else goal.cpu().numpy())
         out["policy_stop"].append(stop.cpu().numpy())
     return {k: np.concatenate(v) for k, v in out.items()}
+
+
+def true_landmark_distances(data: TrainingData, dataset_dirs: Sequence[str]) -> np.ndarray:
+    """[samples] the true distance [m] of the instruction's landmark where it is in sight, else
+    GOAL_SCALE_M (what a landmark goal head reports for "not in sight")."""
+    attach_landmarks(data.records, dataset_dirs)
+    rows = np.stack([data.records[s.episode].landmark[s.decision] for s in data.samples])
+    return np.where(rows[:, 3] > 0.5, rows[:, 2] * GOAL_SCALE_M, GOAL_SCALE_M)
 
 
 def swap_instructions(packed: PackedSamples, shift: int = 1) -> None:
@@ -111,6 +127,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--num-threads", type=int, default=0, help="torch threads (0: torch's default)")
     parser.add_argument("--swap-instructions", action="store_true",
                         help="give every episode another episode's instruction (does the stop read it?)")
+    parser.add_argument("--landmark-control", nargs="+", default=None, metavar="DATASET",
+                        help="privileged control: the goal head's distance replaced by the true landmark's "
+                             "(the datasets the bags were recorded in)")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
@@ -139,14 +158,23 @@ def main(argv: Sequence[str] | None = None) -> int:
             swap_instructions(packed)
         except ValueError as error:
             parser.error(str(error))
+    true_landmark = None
+    if args.landmark_control:
+        try:
+            true_landmark = true_landmark_distances(data, args.landmark_control)
+        except (OSError, ValueError) as error:
+            parser.error(str(error))
     args.out.mkdir(parents=True, exist_ok=True)
     for path, policy in zip(args.checkpoints, policies):
-        episodes = episodes_of(data, decision_signals(policy, packed, args.batch_size,
-                                                     progress=not args.no_progress))
+        signals = decision_signals(policy, packed, args.batch_size, progress=not args.no_progress)
+        if true_landmark is not None:
+            signals["goal_distance_m"] = true_landmark
+        episodes = episodes_of(data, signals)
         target = args.out / f"{path.stem}.json"
         target.write_text(json.dumps({"checkpoint": str(path), "split": "bags",
                                       "options": {"bags": [str(b) for b in args.bags], "teacher_forced": True,
-                                                  "swapped_instructions": bool(args.swap_instructions)},
+                                                  "swapped_instructions": bool(args.swap_instructions),
+                                                  "landmark_control": args.landmark_control},
                                       "episodes": episodes}))
         gap = recorded_agreement(episodes)
         print(f"{path}: {len(episodes)} episodes, {sum(len(e['decisions']) for e in episodes)} decisions "

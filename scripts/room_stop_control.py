@@ -1,0 +1,81 @@
+"""Privileged control for a stop that knows the room: the checkpoint's own stop, allowed to fire
+only where the agent stands in the goal's room (the scene annotations' room under its pose),
+and "inside the goal room for N decisions" alone, per kind of stop clause.
+
+    python scripts/room_stop_control.py --traces S0.json [S1.json ...] --dataset data/big [--split train]
+
+The traces are stop_signals outputs on never-stop rollout bags (each decision names its bag);
+the pose of every decision is read back from the bag. Session 15 (docs/experiments.md) used it
+to ask whether "stop in the kitchen" fails for want of knowing where the kitchen is.
+"""
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from difnav_policy.data.bags import read_episode_bag
+from difnav_sim.scenes.scene import SceneAnnotations
+from difnav_sim.tasks.dataset import split_path
+from difnav_sim.tasks.episode import load_r2r
+from difnav_sim.tasks.landmarks import episode_landmark_kinds
+
+
+def in_goal_room(episodes: list[dict], dataset) -> None:
+    """Adds "in_goal_room" to every decision (in place)."""
+    annotations = {}
+    for e in episodes:
+        if "bag" not in e:
+            raise ValueError("the traces must come from stop_signals (each episode names its bag)")
+        episode = dataset.get(e["episode_id"])
+        path = dataset.scene_path(episode).with_suffix(".json")
+        if path not in annotations:
+            annotations[path] = SceneAnnotations.from_json(path.read_text())
+        scene = annotations[path]
+        room = scene.room_at(episode.goal_position)
+        poses = {d.step: d.pose for d in read_episode_bag(e["bag"], images=False).decisions}
+        for d in e["decisions"]:
+            here = scene.room_at(poses[d["step"]][:3])
+            d["in_goal_room"] = room is not None and here is not None and here.id == room.id
+
+
+def first(decisions: list[dict], fires) -> int | None:
+    return next((i for i, d in enumerate(decisions) if fires(i, d)), None)
+
+
+def success_rates(runs, kinds, rule) -> dict[str, float]:
+    table: dict[str, list[int]] = {}
+    for run in runs:
+        for e in run:
+            i = rule(e["decisions"])
+            distance = e["final_distance_m"] if i is None else e["decisions"][i]["distance_to_goal_m"]
+            for key in ("all", kinds[str(e["episode_id"])]):
+                hits = table.setdefault(key, [0, 0])
+                hits[0] += distance <= e["success_radius_m"]
+                hits[1] += 1
+    return {k: 100.0 * a / b for k, (a, b) in sorted(table.items())}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--traces", nargs="+", type=Path, required=True)
+    parser.add_argument("--dataset", type=Path, required=True)
+    parser.add_argument("--split", default="train")
+    args = parser.parse_args(argv)
+    dataset = load_r2r(split_path(args.dataset, args.split))
+    kinds = episode_landmark_kinds(dataset)
+    runs = [json.loads(p.read_text())["episodes"] for p in args.traces]
+    for run in runs:
+        in_goal_room(run, dataset)
+    rules = {"own stop": lambda ds: first(ds, lambda i, d: d["policy_stop"]),
+             "own stop, only inside the goal room": lambda ds: first(ds, lambda i, d: d["policy_stop"] and d["in_goal_room"])}
+    for n in (1, 3, 6):
+        rules[f"inside the goal room for {n} decisions"] = (
+            lambda ds, n=n: first(ds, lambda i, d: i + 1 >= n and all(x["in_goal_room"] for x in ds[i + 1 - n:i + 1])))
+    for name, rule in rules.items():
+        print(f"{name}: " + ", ".join(f"{k} {v:.1f}" for k, v in success_rates(runs, kinds, rule).items()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
