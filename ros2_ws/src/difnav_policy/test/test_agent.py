@@ -191,13 +191,18 @@ def test_an_episode_seed_makes_the_samples_independent_of_earlier_episodes():
     assert episode_seed(5, "a") != episode_seed(5, "b") and episode_seed(5, "a") != episode_seed(6, "a")
 
 
+def goal_head_config(**fields):
+    """A small agent's config with a goal head and these fields."""
+    return DifNavConfig(num_views=V, rgb_hw=HW, depth_hw=HW, rgb_input_size=64, hidden_size=64, num_heads=4,
+                        panorama_layers=1, cross_modal_layers=1, instruction_layers=1, down_dims=(32, 64),
+                        diffusion_step_embed_dim=32, depth_input_size=16, depth_cnn_channels=(8, 16),
+                        goal_auxiliary_weight=0.5, **fields)
+
+
 def test_a_goal_head_stop_fires_on_the_goal_distance_after_its_run_of_decisions():
     torch.manual_seed(0)
-    config = DifNavConfig(num_views=V, rgb_hw=HW, depth_hw=HW, rgb_input_size=64, hidden_size=64, num_heads=4,
-                          panorama_layers=1, cross_modal_layers=1, instruction_layers=1, down_dims=(32, 64),
-                          diffusion_step_embed_dim=32, depth_input_size=16, depth_cnn_channels=(8, 16),
-                          goal_auxiliary_weight=0.5, goal_head_kind="view_pointer", stop_signal="goal_head",
-                          goal_stop_m=50.0, stop_consecutive=3)
+    config = goal_head_config(goal_head_kind="view_pointer", stop_signal="goal_head", goal_stop_m=50.0,
+                              stop_consecutive=3)
     agent = NavigatorAgent(DifNavPolicy(config), num_samples=2, seed=1, optimize=False)
     for _ in range(2):  # a new episode restarts the run
         agent.reset("Go through the doorway and stop next to the plant.")
@@ -217,12 +222,9 @@ def test_a_goal_head_stop_fires_on_the_goal_distance_after_its_run_of_decisions(
 
 def test_a_landmark_stop_falls_back_to_the_distance_head_until_the_landmark_is_found():
     torch.manual_seed(0)
-    config = DifNavConfig(num_views=V, rgb_hw=HW, depth_hw=HW, rgb_input_size=64, hidden_size=64, num_heads=4,
-                          panorama_layers=1, cross_modal_layers=1, instruction_layers=1, down_dims=(32, 64),
-                          diffusion_step_embed_dim=32, depth_input_size=16, depth_cnn_channels=(8, 16),
-                          goal_auxiliary_weight=0.5, goal_head_kind="landmark_pointer", stop_signal="goal_head",
-                          goal_stop_m=0.01, goal_stop_fallback=True, goal_seen_m=0.01,
-                          stop_threshold=10.0)  # the distance head's stop fires at every decision
+    config = goal_head_config(goal_head_kind="landmark_pointer", stop_signal="goal_head", goal_stop_m=0.01,
+                              goal_stop_fallback=True, goal_seen_m=0.01,
+                              stop_threshold=10.0)  # the distance head's stop fires at every decision
     policy = DifNavPolicy(config)
     agent = NavigatorAgent(policy, num_samples=2, seed=1, optimize=False)
     agent.reset("Stop in the kitchen.")

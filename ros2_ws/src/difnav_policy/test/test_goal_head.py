@@ -23,6 +23,20 @@ def goal_batch(b=3, seed=0):
     return batch
 
 
+def fit_goal_head(policy, batch, steps=150):
+    """The goal loss alone on one batch for a few Adam steps; the head's prediction after them."""
+    optimiser = torch.optim.Adam(policy.parameters(), lr=3e-3)
+    policy.train()
+    for _ in range(steps):
+        loss = policy.goal_head.loss(policy.state_encoder.encode(batch), batch[policy.goal_head.target_key])
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+    policy.eval()
+    with torch.no_grad():
+        return policy.goal_head(policy.state_encoder.encode(batch))
+
+
 def test_targets_are_unit_bearings_and_skip_a_goal_too_close():
     bearing, distance, weight = GoalHead.targets(goal_batch()["goal"])
     assert torch.allclose(bearing[0], torch.tensor([1.0, 0.0]))
@@ -79,16 +93,7 @@ def test_goal_head_learns_a_goal_that_only_the_instruction_tells(kind):
         batch[key] = batch[key][:1].expand_as(batch[key]).clone()
     batch["history_mask"] = torch.ones_like(batch["history_mask"])
     batch["goal"] = torch.tensor([[0.5, 0.0, 0.5], [-0.5, 0.0, 0.5]])  # ahead vs behind
-    optimiser = torch.optim.Adam(policy.parameters(), lr=3e-3)
-    policy.train()
-    for _ in range(150):
-        loss = policy.goal_head.loss(policy.state_encoder.encode(batch), batch["goal"])
-        optimiser.zero_grad()
-        loss.backward()
-        optimiser.step()
-    policy.eval()
-    with torch.no_grad():
-        prediction = policy.goal_head(policy.state_encoder.encode(batch))
+    prediction = fit_goal_head(policy, batch)
     err = GoalHead.bearing_error_deg(prediction, batch["goal"])
     assert err.max().item() < 30.0
     assert torch.allclose(prediction[:, 2], batch["goal"][:, 2], atol=0.1)

@@ -17,6 +17,7 @@ from difnav_policy.model.goal_head import LandmarkPointerHead
 from difnav_sim.bench_navigation import box
 from difnav_sim.scenes.scene import SceneAnnotations, SceneObject
 
+from test_goal_head import fit_goal_head
 from test_model import feature_batch, tiny_policy
 from test_train import episode, small_config
 
@@ -91,16 +92,7 @@ def test_the_pointer_learns_from_the_words_whether_and_where_the_landmark_is_in_
     batch = landmark_batch()
     for key in ("pano_rgb", "pano_depth", "history_geometry", "headings"):
         batch[key] = batch[key][:1].expand_as(batch[key]).clone()
-    optimiser = torch.optim.Adam(policy.parameters(), lr=3e-3)
-    policy.train()
-    for _ in range(150):
-        loss = policy.goal_head.loss(policy.state_encoder.encode(batch), batch["landmark"])
-        optimiser.zero_grad()
-        loss.backward()
-        optimiser.step()
-    policy.eval()
-    with torch.no_grad():
-        prediction = policy.goal_head(policy.state_encoder.encode(batch))
+    prediction = fit_goal_head(policy, batch)
     err = LandmarkPointerHead.bearing_error_deg(prediction, batch["landmark"])
     assert err[0].item() < 20.0 and math.isnan(err[1].item())
     # its distance: the landmark's in sight, 10 m (GOAL_SCALE_M) when it is not
