@@ -9,7 +9,7 @@ the instruction only at the few decisions where the route is not obvious from th
 (first decisions, turns). The diffusion head reads the same S_t, so what the state learns here
 is available to the waypoints without a change to the paper's inference path.
 
-Two forms (config.goal_head_kind):
+Three forms (config.goal_head_kind):
 - "mlp" (GoalHead): an MLP on S_t alone.
 - "view_pointer" (GoalPointerHead): the goal's bearing as a choice among the panorama's views.
   Each current view token (after the cross-modal layers), with S_t added, attends to the
