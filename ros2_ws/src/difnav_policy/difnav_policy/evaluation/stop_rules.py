@@ -12,14 +12,18 @@ Signals of a decision (the trace's keys): the distance head's stop score (normal
 1 - p for the classification stop modes), its metres, the auxiliary goal head's distance, and
 "own": the checkpoint's own stop decision (0 where it fired), whatever its mode and threshold.
 Rules (StopRule) compare one signal, or the mean of both heads' metres, with a threshold,
-optionally for `consecutive` decisions in a row; the sweep always holds the own rule. Choose a
+optionally for `consecutive` decisions in a row, and for a landmark goal head optionally with the
+own stop as a fallback until the landmark is found (episode_stop.EpisodeStop, the agent's rule);
+the sweep always holds the own rule. Choose a
 rule on a held-out part of train, never on val_seen.
 
-`python -m difnav_policy.evaluation.stop_rules TRACES.json [MORE.json ...] [--out DIR]` prints the
+`python -m difnav_policy.evaluation.stop_rules TRACES.json [MORE.json ...] [--out DIR]
+[--dataset DIR --split SPLIT]` prints the
 sweep (SR with its 95 % Wilson interval and routes per rule; several files: sampler seeds of the
 same episodes, pooled, with each run's SR) and each head's calibration (r with the true distance,
 median prediction near and far), and writes stop_rules.md and a PNG of both heads' predictions
-against the true distance.
+against the true distance. --dataset adds the own and the best rule's SR and ceiling per kind
+of stop clause (an object, a doorway, a room: the generator's landmark of each goal).
 """
 
 from __future__ import annotations
