@@ -5,7 +5,8 @@ and "inside the goal room for N decisions" alone, per kind of stop clause.
     python scripts/room_stop_control.py --traces S0.json [S1.json ...] --dataset data/big [--split train]
 
 The traces are stop_signals outputs on never-stop rollout bags (each decision names its bag);
-the pose of every decision is read back from the bag. Session 15 (docs/experiments.md) used it
+the pose of every decision is read back from the bag. It also prints how far a room clause's goal
+lies from its room's centre over the whole split. Session 15 (docs/experiments.md) used it
 to ask whether "stop in the kitchen" fails for want of knowing where the kitchen is.
 """
 
@@ -13,6 +14,8 @@ import argparse
 import json
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from difnav_policy.data.bags import read_episode_bag
 from difnav_sim.scenes.scene import SceneAnnotations
@@ -37,6 +40,21 @@ def in_goal_room(episodes: list[dict], dataset) -> None:
         for d in e["decisions"]:
             here = scene.room_at(poses[d["step"]][:3])
             d["in_goal_room"] = room is not None and here is not None and here.id == room.id
+
+
+def room_goal_offsets(dataset, kinds) -> np.ndarray:
+    """Planar distances [m] from each room clause's goal to the centroid of the room it lies in."""
+    annotations, out = {}, []
+    for episode in dataset.episodes:
+        if kinds[episode.episode_id] != "room":
+            continue
+        path = dataset.scene_path(episode).with_suffix(".json")
+        if path not in annotations:
+            annotations[path] = SceneAnnotations.from_json(path.read_text()) if path.is_file() else None
+        room = annotations[path].room_at(episode.goal_position) if annotations[path] else None
+        if room is not None:
+            out.append(float(np.linalg.norm(np.asarray(room.centroid)[:2] - episode.goal_position[:2])))
+    return np.asarray(out)
 
 
 def first(decisions: list[dict], fires) -> int | None:
@@ -74,6 +92,10 @@ def main(argv=None) -> int:
             lambda ds, n=n: first(ds, lambda i, d: i + 1 >= n and all(x["in_goal_room"] for x in ds[i + 1 - n:i + 1])))
     for name, rule in rules.items():
         print(f"{name}: " + ", ".join(f"{k} {v:.1f}" for k, v in success_rates(runs, kinds, rule).items()))
+    offsets = room_goal_offsets(dataset, kinds)
+    print(f"room clauses of the whole split: the goal lies {np.median(offsets):.1f} m from its room's centre "
+          f"(10 % / 90 %: {np.percentile(offsets, 10):.1f} / {np.percentile(offsets, 90):.1f} m; "
+          f"{len(offsets)} episodes)")
     return 0
 
 
