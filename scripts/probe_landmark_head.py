@@ -20,7 +20,7 @@ from sklearn.metrics import roc_auc_score
 from difnav_policy.checkpoint import load_checkpoint
 from difnav_policy.data.features import PackedSamples
 from difnav_policy.history import GOAL_SCALE_M
-from difnav_policy.model.goal_head import LandmarkPointerHead, _wrap
+from difnav_policy.model.goal_head import LandmarkPointerHead, nearest_view
 from difnav_policy.training.train import load_training_data
 
 
@@ -33,7 +33,7 @@ def probe(policy, packed: PackedSamples, batch_size: int = 256) -> dict[str, flo
         logits, _, distance = policy.goal_head.choices(encoded)
         landmark = batch["landmark"]
         truth = torch.atan2(landmark[:, 1], landmark[:, 0])
-        views.append(_wrap(encoded.headings.float() - truth[:, None]).abs().argmin(dim=1))
+        views.append(nearest_view(encoded.headings, truth))
         probs.append(logits.softmax(dim=-1))
         targets.append(landmark)
         distances.append(distance)

@@ -18,23 +18,21 @@ from pathlib import Path
 import numpy as np
 
 from difnav_policy.data.bags import read_episode_bag
-from difnav_sim.scenes.scene import SceneAnnotations
 from difnav_sim.tasks.dataset import split_path
 from difnav_sim.tasks.episode import load_r2r
-from difnav_sim.tasks.landmarks import episode_landmark_kinds
+from difnav_sim.tasks.landmarks import annotations_reader, episode_landmark_kinds
 
 
 def in_goal_room(episodes: list[dict], dataset) -> None:
     """Adds "in_goal_room" to every decision (in place)."""
-    annotations = {}
+    annotations = annotations_reader(dataset)
     for e in episodes:
         if "bag" not in e:
             raise ValueError("the traces must come from stop_signals (each episode names its bag)")
         episode = dataset.get(e["episode_id"])
-        path = dataset.scene_path(episode).with_suffix(".json")
-        if path not in annotations:
-            annotations[path] = SceneAnnotations.from_json(path.read_text())
-        scene = annotations[path]
+        scene = annotations(episode)
+        if scene is None:
+            raise ValueError(f"episode {episode.episode_id}: its scene has no annotations beside the mesh")
         room = scene.room_at(episode.goal_position)
         poses = {d.step: d.pose for d in read_episode_bag(e["bag"], images=False).decisions}
         for d in e["decisions"]:
@@ -44,14 +42,12 @@ def in_goal_room(episodes: list[dict], dataset) -> None:
 
 def room_goal_offsets(dataset, kinds) -> np.ndarray:
     """Planar distances [m] from each room clause's goal to the centroid of the room it lies in."""
-    annotations, out = {}, []
+    annotations, out = annotations_reader(dataset), []
     for episode in dataset.episodes:
         if kinds[episode.episode_id] != "room":
             continue
-        path = dataset.scene_path(episode).with_suffix(".json")
-        if path not in annotations:
-            annotations[path] = SceneAnnotations.from_json(path.read_text()) if path.is_file() else None
-        room = annotations[path].room_at(episode.goal_position) if annotations[path] else None
+        scene = annotations(episode)
+        room = scene.room_at(episode.goal_position) if scene is not None else None
         if room is not None:
             out.append(float(np.linalg.norm(np.asarray(room.centroid)[:2] - episode.goal_position[:2])))
     return np.asarray(out)

@@ -56,6 +56,11 @@ def _wrap(angle: torch.Tensor) -> torch.Tensor:
     return torch.remainder(angle + math.pi, 2 * math.pi) - math.pi
 
 
+def nearest_view(headings: torch.Tensor, bearing: torch.Tensor) -> torch.Tensor:
+    """[B] index of the view whose heading [B, V] is nearest each bearing [B] (radians)."""
+    return _wrap(headings.float() - bearing[:, None]).abs().argmin(dim=1)
+
+
 def build_goal_head(config: DifNavConfig, rgb_dim: int | None = None) -> "GoalHead | GoalPointerHead | None":
     """The config's goal head; None at goal_auxiliary_weight 0 (the paper's model). rgb_dim: the
     frozen RGB features' width, for the pointers that read them (goal_head_view_features)."""
@@ -71,6 +76,7 @@ def build_goal_head(config: DifNavConfig, rgb_dim: int | None = None) -> "GoalHe
 
 class GoalHead(nn.Module):
     target_key = "goal"
+    target_source = "the episode records"  # where a training batch's target_key comes from
 
     def __init__(self, config: DifNavConfig):
         super().__init__()
@@ -120,6 +126,7 @@ class GoalPointerHead(nn.Module):
     """The goal as a pointer over the current panorama's views (goal_head_kind "view_pointer")."""
 
     target_key = "goal"
+    target_source = GoalHead.target_source
     squash = staticmethod(torch.tanh)  # the offset within a view, as a fraction of half a view
     bearing_error_deg = staticmethod(GoalHead.bearing_error_deg)
     distance_target = staticmethod(GoalHead.distance_target)
@@ -160,7 +167,7 @@ class GoalPointerHead(nn.Module):
         unit, distance, weight = GoalHead.targets(goal)
         logits, bearing, view_distance = self.views(encoded)
         truth = torch.atan2(unit[:, 1], unit[:, 0])
-        nearest = _wrap(encoded.headings.float() - truth[:, None]).abs().argmin(dim=1)
+        nearest = nearest_view(encoded.headings, truth)
         rows = torch.arange(goal.shape[0], device=goal.device)
         choice = F.cross_entropy(logits, nearest, reduction="none")
         offset = _wrap(bearing[rows, nearest] - truth) ** 2
@@ -176,6 +183,7 @@ class LandmarkPointerHead(GoalPointerHead):
     (forward, left, distance) / GOAL_SCALE_M and 1.0 where in sight (data.landmarks)."""
 
     target_key = "landmark"
+    target_source = "the dataset folders the bags were recorded in: TrainConfig.scene_dirs"
     # A saturated tanh stops the offset's gradient for good (seen with goal_head_view_features: the
     # offset stuck at a view's edge); softsign's tail decays polynomially and recovers.
     squash = staticmethod(F.softsign)
@@ -209,7 +217,7 @@ class LandmarkPointerHead(GoalPointerHead):
         unit, distance, _ = GoalHead.targets(landmark[:, :3])
         logits, bearing, view_distance = self.choices(encoded)
         truth = torch.atan2(unit[:, 1], unit[:, 0])
-        nearest = _wrap(encoded.headings.float() - truth[:, None]).abs().argmin(dim=1)
+        nearest = nearest_view(encoded.headings, truth)
         target = torch.where(seen, nearest, torch.full_like(nearest, logits.shape[1] - 1))
         choice = F.cross_entropy(logits, target)
         rows = torch.arange(landmark.shape[0], device=landmark.device)

@@ -208,8 +208,7 @@ class DifNavPolicy(nn.Module):
             key = self.goal_head.target_key
             if key not in batch:
                 raise ValueError(f"goal_auxiliary_weight > 0 with goal_head_kind {self.config.goal_head_kind!r} "
-                                 f"needs the batch's {key!r} (from the episode records"
-                                 + (": give the dataset folders, TrainConfig.scene_dirs)" if key == "landmark" else ")"))
+                                 f"needs the batch's {key!r} (from {self.goal_head.target_source})")
             goal_loss = self.goal_head.loss(encoded, batch[key])
             loss = loss + self.config.goal_auxiliary_weight * goal_loss
             out["goal"] = goal_loss.detach()

@@ -106,17 +106,28 @@ def _box_distance(obj, points: np.ndarray) -> np.ndarray:
     return np.linalg.norm(outside, axis=1)
 
 
-def episode_landmark_kinds(dataset) -> dict[str, str]:
-    """Episode id -> what the instruction's stop clause names: "object", "door" or "room", for
-    every episode of an R2RDataset (its scenes' annotations, read beside each mesh)."""
+def annotations_reader(dataset):
+    """A function episode -> its scene's SceneAnnotations (read beside the mesh, once per scene),
+    or None where the scene has none."""
     from ..scenes.scene import SceneAnnotations
 
-    annotations: dict[str, object] = {}
+    cache: dict = {}
+
+    def read(episode):
+        path = dataset.scene_path(episode).with_suffix(".json")
+        if path not in cache:
+            cache[path] = SceneAnnotations.from_json(path.read_text()) if path.is_file() else None
+        return cache[path]
+
+    return read
+
+
+def episode_landmark_kinds(dataset) -> dict[str, str]:
+    """Episode id -> what the instruction's stop clause names: "object", "door" or "room", for
+    every episode of an R2RDataset."""
+    annotations = annotations_reader(dataset)
     kinds = {}
     for episode in dataset.episodes:
-        path = dataset.scene_path(episode).with_suffix(".json")
-        if path not in annotations:
-            annotations[path] = SceneAnnotations.from_json(path.read_text()) if path.is_file() else None
-        landmark = goal_landmark(annotations[path], episode.goal_position)
+        landmark = goal_landmark(annotations(episode), episode.goal_position)
         kinds[episode.episode_id] = "room" if landmark is None else landmark.kind
     return kinds
