@@ -118,6 +118,7 @@ class NavigatorAgent:
         self.history = HistoryBuffer(self.config.history_len, self.config.history_form, self.config.sparse_stride)
         self.instruction: str | None = None
         self.goal: np.ndarray | None = None
+        self.stated_goal: np.ndarray | None = None
         self._instr = None
         self.step = 0
         self._stop = EpisodeStop(self.config.stop_consecutive, self.config.goal_stop_fallback,
@@ -127,16 +128,21 @@ class NavigatorAgent:
         self.invalid_depth_count = 0
         self._resized_from: set = set()
 
-    def reset(self, instruction: str, goal=None, seed: int | None = None) -> None:
+    def reset(self, instruction: str, goal=None, seed: int | None = None, stated_goal=None) -> None:
         """goal: world (x, y, z) of the episode's goal, for a privileged_goal checkpoint only.
+        stated_goal: world (x, y, z) of the point the instruction names, for a privileged_goal
+        checkpoint with privileged_goal_point "stated" only.
         seed: reseed the sampler, so that this episode's samples do not depend on how many
         decisions earlier episodes took (None: the stream goes on)."""
         if not isinstance(instruction, str) or not instruction.strip():
             raise ValueError("instruction must be a non-empty string")
-        if self.config.privileged_goal and goal is None:
-            raise ValueError("this checkpoint is a point-goal diagnosis control (privileged_goal): "
-                             "it needs the episode's goal, which only in-process evaluation gives")
+        stated = self.config.privileged_goal_point == "stated"
+        if self.config.privileged_goal and (stated_goal if stated else goal) is None:
+            what = "the point its instruction names" if stated else "the episode's goal"
+            raise ValueError(f"this checkpoint is a point-goal diagnosis control (privileged_goal): "
+                             f"it needs {what}, which only in-process evaluation gives")
         self.goal = None if goal is None else np.asarray(goal, dtype=np.float64).reshape(3)
+        self.stated_goal = None if stated_goal is None else np.asarray(stated_goal, dtype=np.float64).reshape(3)
         if seed is not None:
             self.generator.manual_seed(int(seed))
         self.instruction = instruction
@@ -207,7 +213,7 @@ class NavigatorAgent:
         )
         batch = build_policy_batch(
             feats, self.history.select(), headings, self._instr, pose, self.path_distance, self.step,
-            self.config.effective_history_len, goal=self.goal,
+            self.config.effective_history_len, goal=self.goal, stated_goal=self.stated_goal,
         )
         out = self.policy.act(batch, num_samples=self.num_samples, generator=self.generator)
         self.history.push({k: v[0] for k, v in feats.items()}, pose, self.path_distance, self.step)

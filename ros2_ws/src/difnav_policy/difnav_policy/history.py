@@ -184,6 +184,7 @@ def build_policy_batch(
     stop: bool | None = None,
     goal=None,
     landmark=None,
+    stated_goal=None,
 ) -> dict[str, torch.Tensor]:
     """The batch dict of DifNavPolicy.compute_loss / act for one sample (batch axis of size 1).
 
@@ -191,7 +192,9 @@ def build_policy_batch(
     panorama (each tensor with a leading batch axis of 1). history_entries: newest first, at most history_len (missing slots are
     zero-filled and masked out). instr: {'tokens': [L, 384] or [1, L, 384], 'mask': [L] or
     [1, L]}. action [horizon, 2] metres in the agent frame, distance metres to the goal and stop
-    the expert stop label are added when given (training samples).
+    the expert stop label are added when given (training samples). goal and stated_goal: world
+    points, given as goal_vector in the agent frame (the privileged inputs and the goal head's
+    target).
     """
     if len(history_entries) > history_len:
         raise ValueError(f"{len(history_entries)} history entries for history_len {history_len}")
@@ -234,6 +237,8 @@ def build_policy_batch(
     batch["progress"] = torch.tensor([episode_progress(current_step, current_path_distance)])
     if goal is not None:
         batch["goal"] = torch.tensor([goal_vector(goal, current_pose)], dtype=torch.float32)
+    if stated_goal is not None:  # the point the instruction names (privileged_goal_point "stated")
+        batch["stated_goal"] = torch.tensor([goal_vector(stated_goal, current_pose)], dtype=torch.float32)
     if landmark is not None:  # data.landmarks: the goal landmark's target row
         batch["landmark"] = torch.as_tensor(np.asarray(landmark, dtype=np.float32)).reshape(1, -1)
     batch["headings"] = torch.as_tensor(np.asarray(headings, dtype=np.float32)).reshape(1, -1)

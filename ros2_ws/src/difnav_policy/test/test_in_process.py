@@ -75,6 +75,21 @@ def test_a_point_goal_policy_runs_in_process_and_needs_its_goal(env):
     assert len(outcome.samples) == 40
 
 
+def test_a_stated_goal_policy_gets_the_point_its_instruction_names(env):
+    config = DifNavConfig(rgb_hw=(16, 16), depth_hw=(16, 16), rgb_input_size=32, depth_input_size=16,
+                          hidden_size=32, num_heads=2, down_dims=(16, 32), diffusion_step_embed_dim=16,
+                          distance_mlp=(16,), privileged_goal=True, privileged_goal_point="stated")
+    torch.manual_seed(0)
+    agent = NavigatorAgent(DifNavPolicy(config), num_samples=2, seed=0, optimize=False)
+    with pytest.raises(ValueError, match="the point its instruction names"):
+        agent.reset("walk to the sofa", goal=[1.0, 2.0, 0.0])
+    outcome = InProcessRollout(env, agent, RolloutOptions(alpha=0.0, never_stop=True)).run(env.episode_ids[0])
+    assert outcome.decisions == 40
+    from difnav_sim.tasks.landmarks import stated_goal
+
+    assert agent.stated_goal.tolist() == stated_goal(env.scene.annotations, env.episode.goal_position).tolist()
+
+
 def test_the_command_line_evaluates_and_collects(env, tmp_path):
     from difnav_policy.checkpoint import save_checkpoint
     from difnav_policy.evaluation.in_process import main

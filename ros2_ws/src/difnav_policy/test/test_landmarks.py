@@ -10,7 +10,7 @@ import torch
 import trimesh
 
 from difnav_policy.data.bags import write_episode_record
-from difnav_policy.data.landmarks import LANDMARK_DIM, attach_landmarks
+from difnav_policy.data.landmarks import LANDMARK_DIM, attach_landmarks, attach_stated_goals
 from difnav_policy.data.records import DecisionRecord, EpisodeRecord
 from difnav_policy.model import DifNavConfig
 from difnav_policy.model.goal_head import LandmarkPointerHead
@@ -126,6 +126,45 @@ def test_training_reads_the_targets_from_the_scene_folders(dataset, tmp_path):
         train(config, [bags], tmp_path / "no_scenes.pt", steps=1, batch_size=4, cache_dir=tmp_path / "cache",
               progress=False)
     assert DifNavConfig(goal_head_kind="landmark_pointer").goal_head_kind == "landmark_pointer"
+
+
+def test_the_stated_goal_control_reads_the_named_point_from_the_scene_folders(dataset, tmp_path):
+    """privileged_goal_point "stated": the state gets the fridge, not the goal beside it."""
+    from difnav_policy.training.train import train
+
+    poses = [(2.0, 5.0, 0.0, 0.0), (3.0, 5.0, 0.0, 0.0), (4.0, 5.0, 0.0, 0.0), (3.0, 1.0, 0.0, 0.0)]
+    near_fridge = record_at(poses, [7.0, 5.0, 0.0])
+    attach_stated_goals([near_fridge], [dataset])
+    assert near_fridge.stated_goal.tolist() == [8.0, 5.0, 0.9]
+    with pytest.raises(ValueError, match="names no place"):  # the test scene has no rooms
+        attach_stated_goals([record_at(poses, [2.0, 2.0, 0.0])], [dataset])
+    bags = tmp_path / "bags"
+    for i in range(2):
+        write_episode_record(bags / f"ep{i}", near_fridge)
+    config = dataclasses.replace(small_config(), privileged_goal=True, privileged_goal_point="stated")
+    out = tmp_path / "stated.pt"
+    train(config, [bags], out, steps=2, batch_size=4, cache_dir=tmp_path / "cache", progress=False,
+          scene_dirs=(str(dataset),))
+    from difnav_policy.checkpoint import load_checkpoint
+    from difnav_policy.training.train import load_training_data
+
+    policy, _ = load_checkpoint(out)
+    data = load_training_data(policy, [bags], tmp_path / "cache", scene_dirs=(str(dataset),))
+    sample = data.dataset[0]
+    # the fridge is 6 m ahead of the first pose (the goal itself is 5 m ahead)
+    assert sample["stated_goal"][0].tolist() == pytest.approx([0.6, 0.0, 0.6]) and "goal" in sample
+    from difnav_policy.training import validation
+
+    assert validation.main(["--checkpoint", str(out), "--bags", str(bags), "--scene-dirs", str(dataset)]) == 0
+    with pytest.raises(SystemExit):  # without the scenes: a clear error
+        validation.main(["--checkpoint", str(out), "--bags", str(bags)])
+    with pytest.raises(ValueError, match="dataset folders"):
+        train(config, [bags], tmp_path / "no_scenes.pt", steps=1, batch_size=4, cache_dir=tmp_path / "cache",
+              progress=False)
+    with pytest.raises(ValueError, match="set privileged_goal too"):
+        DifNavConfig(privileged_goal_point="stated")
+    with pytest.raises(ValueError, match="privileged_goal_point must be one of"):
+        DifNavConfig(privileged_goal=True, privileged_goal_point="room")
 
 
 def test_the_landmark_control_gives_stop_signals_the_true_landmark(dataset, tmp_path):

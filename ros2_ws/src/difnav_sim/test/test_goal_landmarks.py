@@ -6,9 +6,9 @@ import numpy as np
 import trimesh
 
 from difnav_sim.bench_navigation import box
-from difnav_sim.scenes.scene import Door, SceneAnnotations, SceneObject
+from difnav_sim.scenes.scene import Door, Room, SceneAnnotations, SceneObject
 from difnav_sim.tasks.instructions import RouteDescriber
-from difnav_sim.tasks.landmarks import LandmarkVisibility, goal_landmark
+from difnav_sim.tasks.landmarks import LandmarkVisibility, goal_landmark, stated_goal
 
 from mesh_helpers import room_mesh
 
@@ -39,6 +39,17 @@ def test_the_landmark_is_the_one_the_instruction_names():
     assert goal_landmark(None, near_fridge) is None
     upstairs = [7.0, 5.0, 3.0]  # over the fridge, a floor up
     assert goal_landmark(ANNOTATIONS, upstairs) is None
+
+
+def test_the_stated_goal_is_the_named_thing_else_the_centre_of_the_goals_room():
+    kitchen = Room(id="r0", type="kitchen", level=0, polygon=[[0, 0], [10, 0], [10, 6], [0, 6]], floor_z=0.0)
+    annotations = SceneAnnotations(scene_id="room", category="open_area", rooms=[kitchen], objects=[FRIDGE],
+                                   doors=[DOOR])
+    assert stated_goal(annotations, [7.0, 5.0, 0.0]).tolist() == [8.0, 5.0, 0.9]  # the fridge's box centre
+    assert stated_goal(annotations, [2.0, 9.3, 0.0]).tolist() == [2.0, 9.9, 0.0]  # the doorway
+    assert stated_goal(annotations, [2.0, 2.0, 0.0]).tolist() == [5.0, 3.0, 0.0]  # "stop in the kitchen"
+    assert stated_goal(annotations, [2.0, 8.0, 0.0]) is None  # in no room, near nothing: no place named
+    assert stated_goal(None, [2.0, 2.0, 0.0]) is None
 
 
 def test_line_of_sight_to_the_fridge_is_blocked_by_the_wall_and_the_range():

@@ -243,6 +243,7 @@ class PolicySampleDataset(torch.utils.data.Dataset):
             d.pose, s.path_distance, d.step, self.history_len,
             action=s.action, distance=s.distance, stop=s.stop, goal=record.goal,
             landmark=None if record.landmark is None else record.landmark[s.decision],
+            stated_goal=record.stated_goal,
         )
 
     collate = staticmethod(collate_policy_batches)

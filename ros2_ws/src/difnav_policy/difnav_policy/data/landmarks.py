@@ -10,6 +10,9 @@ line-of-sight test from each decision's pose.
 A target row is LANDMARK_DIM floats: (forward, left, distance) / GOAL_SCALE_M of the landmark in
 the agent frame (the distance is planar, to the object's box or the doorway's centre) and 1.0
 where it is in sight, else 0.0. Episodes whose goal names only a room have rows of zeros.
+
+attach_stated_goals gives each record the point its instruction's stop clause names
+(difnav_sim.tasks.landmarks.stated_goal), the privileged input of the stated-goal control.
 """
 
 from __future__ import annotations
@@ -112,3 +115,20 @@ def attach_landmarks(records: Sequence[EpisodeRecord], dataset_dirs: Sequence[st
         decisions += len(record.decisions)
     log.info("landmark targets: %d of %d episodes name one; in sight at %d of %d decisions",
              named, len(records), seen, decisions)
+
+
+def attach_stated_goals(records: Sequence[EpisodeRecord], dataset_dirs: Sequence[str | os.PathLike]) -> None:
+    """Set record.stated_goal for every record (in place), from the scenes under dataset_dirs.
+    Raises ValueError for an episode whose instruction names no place (nothing to give)."""
+    from difnav_sim.tasks.landmarks import stated_goal
+
+    if not dataset_dirs:
+        raise ValueError("the stated goal needs the dataset folders the bags were recorded in "
+                         "(TrainConfig.scene_dirs, --scene-dirs)")
+    finder = SceneFinder(dataset_dirs)
+    for record in records:
+        point = stated_goal(finder.scene(record.scene_id).annotations, record.goal)
+        if point is None:
+            raise ValueError(f"episode {record.episode_id} ({record.scene_id}): its goal is in no annotated "
+                             "room and near no landmark, so the instruction names no place to give")
+        record.stated_goal = point

@@ -58,3 +58,5 @@ class EpisodeRecord:
     path: Path | None = None
     # [decisions, 4] goal-landmark targets (data.landmarks.attach_landmarks); None until attached
     landmark: np.ndarray | None = None
+    # [3] the point the instruction's stop clause names (data.landmarks.attach_stated_goals); None until attached
+    stated_goal: np.ndarray | None = None

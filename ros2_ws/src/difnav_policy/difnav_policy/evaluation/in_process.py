@@ -69,6 +69,19 @@ class InProcessRollout:
         self.mixer = DaggerMixer(self.options.alpha, seed=self.options.seed)
         self.rng = np.random.default_rng(self.options.seed + 1)
 
+    def _stated_goal(self, episode):
+        """The point the episode's instruction names, for a stated-goal control only (None otherwise)."""
+        if self.agent.config.privileged_goal_point != "stated":
+            return None
+        from difnav_sim.tasks.landmarks import stated_goal
+
+        scene = self.env.scene
+        point = stated_goal(None if scene is None else scene.annotations, episode.goal_position)
+        if point is None:
+            raise ValueError(f"episode {episode.episode_id}: its instruction names no annotated place, "
+                             "so the stated-goal control cannot run it")
+        return point
+
     def run(self, episode_id: str) -> EpisodeOutcome:
         env, opts = self.env, self.options
         began = time.perf_counter()
@@ -78,7 +91,8 @@ class InProcessRollout:
             # one sampler seed per episode: an episode's decisions do not depend on the episodes
             # before it (subsets reproduce, and a stop-rule replay matches a normal run)
             self.agent.reset(episode.instruction, goal=np.asarray(episode.goal_position, dtype=np.float64),
-                             seed=episode_seed(opts.seed, episode.instruction))
+                             seed=episode_seed(opts.seed, episode.instruction),
+                             stated_goal=self._stated_goal(episode))
         record = EpisodeRecord(
             episode_id=str(episode.episode_id), scene_id=episode.scene_id,
             trajectory_id=str(episode.trajectory_id), scene_category=episode.scene_category,

@@ -16,6 +16,7 @@ SAMPLE_SELECTIONS = ("medoid", "first", "random")
 SCHEDULERS = ("ddpm", "ddim")
 RGB_NORMALISATIONS = ("efficientnet_lite", "imagenet")
 GOAL_HEAD_KINDS = ("mlp", "view_pointer", "landmark_pointer")
+PRIVILEGED_GOAL_POINTS = ("goal", "stated")
 STOP_SIGNALS = ("distance_head", "goal_head")
 # Removed field that older checkpoints still store, always as {}; from_dict drops it.
 LEGACY_EMPTY_KEY = "extra"
@@ -83,6 +84,12 @@ class DifNavConfig:
             policy that separates control from language grounding (a point-goal policy that fails
             points at the motion, the labels or the training, not language). Such a checkpoint
             needs the episode's goal, so only in-process evaluation can run it.
+        privileged_goal_point: Which point privileged_goal gives. "goal": the episode's goal (the
+            point-goal control). "stated": the point the instruction's stop clause names, as
+            precisely as its words say it (the named object's box centre or the doorway's centre,
+            else the centre of the goal's room; difnav_sim.tasks.landmarks.stated_goal): the
+            words grounded perfectly in the map, so the control measures what the words
+            themselves allow. Training it needs the dataset folders (TrainConfig.scene_dirs).
         detach_history_panoramas: Training speed, not in the paper: encode the past panoramas
             (depth CNN and panorama transformer) without gradient, so their trajectory tokens are
             constants of the backward pass and only the current panorama trains the panorama
@@ -213,6 +220,7 @@ class DifNavConfig:
     max_step_embedding: int = 100
     episode_progress: bool = False
     privileged_goal: bool = False
+    privileged_goal_point: str = "goal"
     detach_history_panoramas: bool = False
 
     # Action head.
@@ -275,10 +283,14 @@ class DifNavConfig:
             "rgb_normalisation": RGB_NORMALISATIONS,
             "goal_head_kind": GOAL_HEAD_KINDS,
             "stop_signal": STOP_SIGNALS,
+            "privileged_goal_point": PRIVILEGED_GOAL_POINTS,
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
                 raise ValueError(f"config {name} must be one of {allowed}, got {getattr(self, name)!r}")
+        if self.privileged_goal_point != "goal" and not self.privileged_goal:
+            raise ValueError(f"privileged_goal_point {self.privileged_goal_point!r} chooses the point of "
+                             "privileged_goal: set privileged_goal too")
         if self.hidden_size % self.num_heads:
             raise ValueError(f"hidden_size {self.hidden_size} is not divisible by num_heads {self.num_heads}")
         for name in ("num_views", "horizon", "num_samples", "num_train_timesteps", "num_inference_steps",

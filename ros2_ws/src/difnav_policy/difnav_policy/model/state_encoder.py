@@ -12,7 +12,8 @@ Cross-modal layers: T cross-attends to W_hat, then self-attention over [O'_t; T]
 S_t = the output of the current point's trajectory token (after a final LayerNorm).
 With config.episode_progress (not in the paper) the current token also gets
 LN(W_p [decisions / 75, path / 30 m]) of the whole episode so far. With config.privileged_goal
-(a diagnosis control, not DifNav) it gets LN(W_g [goal forward, left, distance] / 10 m).
+(a diagnosis control, not DifNav) it gets LN(W_g [goal forward, left, distance] / 10 m), of
+the episode's goal or, with privileged_goal_point "stated", of the point the instruction names.
 With config.detach_history_panoramas (training speed, not in the paper) the past panoramas are
 encoded without gradient during training.
 """
@@ -126,6 +127,8 @@ class StateEncoder(nn.Module):
         self.modality_embedding = nn.Embedding(2, d)
         self.progress_proj = LinearLN(PROGRESS_DIM, d) if config.episode_progress else None
         self.goal_proj = LinearLN(GOAL_DIM, d) if config.privileged_goal else None
+        # the batch key of the privileged point (history.build_policy_batch)
+        self.goal_key = "stated_goal" if config.privileged_goal_point == "stated" else "goal"
         self.cross_layers = nn.ModuleList(CrossModalLayer(config) for _ in range(config.cross_modal_layers))
         self.out_norm = nn.LayerNorm(d)
 
@@ -216,7 +219,7 @@ class StateEncoder(nn.Module):
         traj = pooled + self.geometry_proj(all_geom) + self.step_embedding(steps) + self.modality_embedding.weight[1]
         # Optional inputs of the current point only (the episode's progress, the privileged goal).
         for flag, key, proj, dim in (("episode_progress", "progress", self.progress_proj, PROGRESS_DIM),
-                                     ("privileged_goal", "goal", self.goal_proj, GOAL_DIM)):
+                                     ("privileged_goal", self.goal_key, self.goal_proj, GOAL_DIM)):
             if proj is None:
                 continue
             value = batch.get(key)

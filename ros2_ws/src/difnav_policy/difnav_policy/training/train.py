@@ -28,7 +28,7 @@ from torch import nn
 from ..checkpoint import load_checkpoint, save_checkpoint
 from ..data.bags import list_episode_bags, read_episode_bag
 from ..data.features import EpisodeFeatures, FeatureCache, PackedSamples, PolicySampleDataset
-from ..data.landmarks import attach_landmarks
+from ..data.landmarks import attach_landmarks, attach_stated_goals
 from ..data.records import EpisodeRecord
 from ..data.samples import TrainingSample, build_samples
 from ..model.config import DifNavConfig
@@ -110,7 +110,8 @@ def load_training_data(policy: DifNavPolicy, bag_dirs: Sequence[str | os.PathLik
     without a labelled decision are left out. depth_cnn: a frozen depth CNN that encodes each
     episode's depth views as it is read (EpisodeFeatures.encode_depth). scene_dirs: the
     datasets the bags were recorded in, for the goal landmark's targets, which only a
-    landmark-pointer goal head's loss reads (data.landmarks); without them the samples have none."""
+    landmark-pointer goal head's loss reads (data.landmarks; without them the samples have none),
+    and for the point the instruction names, which the stated-goal control reads."""
     cfg = policy.config
     cache = FeatureCache(policy, cache_dir)
     bags, records, features, samples = [], [], [], []
@@ -145,6 +146,8 @@ def load_training_data(policy: DifNavPolicy, bag_dirs: Sequence[str | os.PathLik
              len(bags), cache.cache_dir, cache.hits, cache.misses)
     if scene_dirs and reads_landmarks(policy):
         attach_landmarks(records, scene_dirs)
+    if reads_stated_goal(policy):
+        attach_stated_goals(records, scene_dirs)
     dataset = PolicySampleDataset(records, features, samples, cfg.effective_history_len)
     return TrainingData(bags, records, features, samples, dataset)
 
@@ -156,6 +159,11 @@ def load_training_data(policy: DifNavPolicy, bag_dirs: Sequence[str | os.PathLik
 def reads_landmarks(policy: DifNavPolicy) -> bool:
     """Whether the policy's loss needs the goal landmark's targets (TrainConfig.scene_dirs)."""
     return getattr(policy.goal_head, "target_key", None) == "landmark"
+
+
+def reads_stated_goal(policy: DifNavPolicy) -> bool:
+    """Whether the policy's state reads the point the instruction names (TrainConfig.scene_dirs)."""
+    return policy.config.privileged_goal and policy.config.privileged_goal_point == "stated"
 
 
 def trains_distance(policy: DifNavPolicy) -> bool:
@@ -360,6 +368,9 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
 
     if reads_landmarks(policy) and not settings.scene_dirs:
         raise ValueError("goal_head_kind 'landmark_pointer' trains on the goal landmark's targets: give the "
+                         "dataset folders the bags were recorded in (TrainConfig.scene_dirs, --scene-dirs)")
+    if reads_stated_goal(policy) and not settings.scene_dirs:
+        raise ValueError("privileged_goal_point 'stated' reads the point the instruction names: give the "
                          "dataset folders the bags were recorded in (TrainConfig.scene_dirs, --scene-dirs)")
     depth_cnn = None
     if settings.freeze_depth_cnn:

@@ -191,11 +191,14 @@ def main(argv=None) -> int:
     parser.add_argument("--bags", nargs="+", required=True, help="held-out expert bag directories")
     parser.add_argument("--max-samples", type=int, default=4096)
     parser.add_argument("--num-threads", type=int, default=1)
+    parser.add_argument("--scene-dirs", nargs="+", default=(),
+                        help="the datasets the bags were recorded in, for a checkpoint that reads the scenes "
+                             "(a landmark pointer, the stated-goal control)")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.num_threads)
     try:
         policy, _ = load_checkpoint(args.checkpoint)
-        data = load_training_data(policy, args.bags)
+        data = load_training_data(policy, args.bags, scene_dirs=args.scene_dirs)
     except (CheckpointError, OSError, ValueError) as error:
         parser.exit(2, f"validation: error: {error}\n")
     print(grounding_table(policy, PackedSamples(data.dataset), args.max_samples))

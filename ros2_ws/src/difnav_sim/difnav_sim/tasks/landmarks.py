@@ -68,6 +68,18 @@ def goal_landmark(annotations, goal, stop_radius: float = 1.5) -> GoalLandmark |
     return None
 
 
+def stated_goal(annotations, goal) -> np.ndarray | None:
+    """[3] the point the instruction's stop clause names, as precisely as its words say it: the
+    named object's box centre or the doorway's centre (goal_landmark), else the centre of the
+    goal's room ("stop in the kitchen"); None when the clause names neither ("stop there"). The
+    privileged input of the stated-goal control (the words grounded perfectly in the map)."""
+    landmark = goal_landmark(annotations, goal)
+    if landmark is not None:
+        return np.asarray(landmark.position, dtype=np.float64).copy()
+    room = None if annotations is None else annotations.room_at(np.asarray(goal, dtype=np.float64))
+    return None if room is None else np.asarray(room.centroid, dtype=np.float64)
+
+
 class LandmarkVisibility:
     """Line-of-sight tests against one scene mesh (Embree), for many poses at once."""
 
