@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 import trimesh
 
 from difnav_sim.bench_navigation import box
@@ -86,3 +87,11 @@ def test_the_kind_of_every_episodes_stop_clause(tmp_path):
     dataset = R2RDataset([at("1", [7.0, 5.0, 0.0]), at("2", [2.0, 9.3, 0.0]), at("3", [2.0, 2.0, 0.0]),
                           at("4", [7.0, 5.0, 0.0], "elsewhere/elsewhere.glb")], scenes_dir=tmp_path)
     assert episode_landmark_kinds(dataset) == {"1": "object", "2": "door", "3": "room", "4": "room"}
+    from difnav_sim.tasks.landmarks import stated_goal_offsets, stated_goal_table
+
+    offsets = stated_goal_offsets(dataset)
+    assert [o[:2] for o in offsets] == [("1", "object"), ("2", "door"), ("3", "room"), ("4", "room")]
+    assert [o[2] for o in offsets[:2]] == pytest.approx([1.0, 0.6])
+    assert all(math.isnan(o[2]) for o in offsets[2:])  # no rooms annotated; no scene file
+    table = stated_goal_table(offsets)
+    assert "| object | 1 | 1.00 | 100.0 |" in table and "| all | 4 | 0.80 | 50.0 |" in table

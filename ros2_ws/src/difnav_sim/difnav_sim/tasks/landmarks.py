@@ -143,3 +143,58 @@ def episode_landmark_kinds(dataset) -> dict[str, str]:
         landmark = goal_landmark(annotations(episode), episode.goal_position)
         kinds[episode.episode_id] = "room" if landmark is None else landmark.kind
     return kinds
+
+
+def stated_goal_offsets(dataset) -> list[tuple[str, str, float, float]]:
+    """(episode id, stop-clause kind, planar distance [m] from the point the words name to the
+    goal, success radius [m]) for every episode of an R2RDataset; the distance is NaN where the
+    clause names no annotated place. How precisely the words alone locate the goal: an agent that
+    stops exactly at the named point succeeds where the distance is within the radius."""
+    annotations, out = annotations_reader(dataset), []
+    for episode in dataset.episodes:
+        scene = annotations(episode)
+        landmark = goal_landmark(scene, episode.goal_position)
+        point = stated_goal(scene, episode.goal_position)
+        distance = math.nan if point is None else float(np.linalg.norm(point[:2] - episode.goal_position[:2]))
+        out.append((str(episode.episode_id), "room" if landmark is None else landmark.kind, distance,
+                    float(episode.success_radius)))
+    return out
+
+
+def stated_goal_table(offsets) -> str:
+    """A markdown table of stated_goal_offsets by stop-clause kind."""
+    rows = ["| stop clause | episodes | median distance, named point to goal [m] | within the success radius [%] |",
+            "|---|---:|---:|---:|"]
+    for kind in ("object", "door", "room", "all"):
+        group = [(d, r) for _, k, d, r in offsets if kind in (k, "all")]
+        if not group:
+            continue
+        distances = np.array([d for d, _ in group])
+        within = np.mean([d <= r for d, r in group])  # NaN (no place named) counts as a miss
+        median = np.nanmedian(distances) if np.isfinite(distances).any() else math.nan
+        rows.append(f"| {kind} | {len(group)} | {median:.2f} | {100.0 * within:.1f} |")
+    return "\n".join(rows)
+
+
+def main(argv=None) -> int:
+    """`python -m difnav_sim.tasks.landmarks DATASET [--split S]`: how far the point the
+    instruction names lies from the goal, by kind of stop clause."""
+    import argparse
+
+    from .dataset import split_path
+    from .episode import load_r2r
+
+    parser = argparse.ArgumentParser(prog="python -m difnav_sim.tasks.landmarks", description=main.__doc__)
+    parser.add_argument("dataset")
+    parser.add_argument("--split", default="val_seen")
+    args = parser.parse_args(argv)
+    try:
+        dataset = load_r2r(split_path(args.dataset, args.split))
+    except (OSError, ValueError) as error:
+        parser.exit(2, f"landmarks: error: {error}\n")
+    print(stated_goal_table(stated_goal_offsets(dataset)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
