@@ -136,9 +136,10 @@ class NavigatorAgent:
         decisions earlier episodes took (None: the stream goes on)."""
         if not isinstance(instruction, str) or not instruction.strip():
             raise ValueError("instruction must be a non-empty string")
-        stated = self.config.privileged_goal_point == "stated"
-        if self.config.privileged_goal and (stated_goal if stated else goal) is None:
-            what = "the point its instruction names" if stated else "the episode's goal"
+        point = self.config.privileged_goal_point
+        needed = {"goal": goal, "stated": stated_goal}.get(point, True)  # landmark_in_sight: decide() gets it
+        if self.config.privileged_goal and needed is None:
+            what = "the point its instruction names" if point == "stated" else "the episode's goal"
             raise ValueError(f"this checkpoint is a point-goal diagnosis control (privileged_goal): "
                              f"it needs {what}, which only in-process evaluation gives")
         self.goal = None if goal is None else np.asarray(goal, dtype=np.float64).reshape(3)
@@ -200,9 +201,15 @@ class NavigatorAgent:
                           f"checkpoint's {hw[1]}x{hw[0]}")
         return resize_views(views, hw)
 
-    def decide(self, rgb, depth, headings, pose) -> Decision:
+    def decide(self, rgb, depth, headings, pose, landmark=None) -> Decision:
+        """landmark: the named landmark's row at this pose (data.landmarks.landmark_vector), for a
+        privileged_goal checkpoint with privileged_goal_point "landmark_in_sight" only."""
         if self._instr is None:
             raise RuntimeError("call reset(instruction) before decide()")
+        if self.config.privileged_goal and self.config.privileged_goal_point == "landmark_in_sight" \
+                and landmark is None:
+            raise ValueError("this checkpoint is a perfect-landmark-detector control: it needs the named "
+                             "landmark's row at every decision, which only in-process evaluation gives")
         t0 = time.perf_counter()
         rgb, depth, headings, pose = self._validate(rgb, depth, headings, pose)
         if self._last_position is not None:
@@ -214,6 +221,7 @@ class NavigatorAgent:
         batch = build_policy_batch(
             feats, self.history.select(), headings, self._instr, pose, self.path_distance, self.step,
             self.config.effective_history_len, goal=self.goal, stated_goal=self.stated_goal,
+            landmark=landmark,
         )
         out = self.policy.act(batch, num_samples=self.num_samples, generator=self.generator)
         self.history.push({k: v[0] for k, v in feats.items()}, pose, self.path_distance, self.step)

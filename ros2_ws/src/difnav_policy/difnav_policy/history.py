@@ -61,6 +61,8 @@ PROGRESS_STEP_SCALE = 75.0  # DifNav's decision limit
 
 GOAL_DIM = 3
 GOAL_SCALE_M = 10.0
+# (forward, left, distance) / GOAL_SCALE_M of the named landmark and 1.0 where it is in sight (data.landmarks)
+LANDMARK_DIM = 4
 
 
 def goal_vector(goal_xyz, pose) -> list[float]:

@@ -90,6 +90,20 @@ def test_a_stated_goal_policy_gets_the_point_its_instruction_names(env):
     assert agent.stated_goal.tolist() == stated_goal(env.scene.annotations, env.episode.goal_position).tolist()
 
 
+def test_a_perfect_detector_policy_gets_the_landmarks_row_at_every_decision(env):
+    config = DifNavConfig(rgb_hw=(16, 16), depth_hw=(16, 16), rgb_input_size=32, depth_input_size=16,
+                          hidden_size=32, num_heads=2, down_dims=(16, 32), diffusion_step_embed_dim=16,
+                          distance_mlp=(16,), privileged_goal=True, privileged_goal_point="landmark_in_sight")
+    torch.manual_seed(0)
+    agent = NavigatorAgent(DifNavPolicy(config), num_samples=2, seed=0, optimize=False)
+    agent.reset("walk to the sofa")
+    observation = env.reset(env.episode_ids[0])
+    with pytest.raises(ValueError, match="perfect-landmark-detector"):
+        agent.decide(observation.frame.rgb, observation.frame.depth, observation.frame.headings, observation.pose)
+    outcome = InProcessRollout(env, agent, RolloutOptions(alpha=0.0, never_stop=True)).run(env.episode_ids[0])
+    assert outcome.decisions == 40
+
+
 def test_the_command_line_evaluates_and_collects(env, tmp_path):
     from difnav_policy.checkpoint import save_checkpoint
     from difnav_policy.evaluation.in_process import main

@@ -167,6 +167,38 @@ def test_the_stated_goal_control_reads_the_named_point_from_the_scene_folders(da
         DifNavConfig(privileged_goal=True, privileged_goal_point="room")
 
 
+def test_the_perfect_detector_control_sees_the_landmark_only_in_sight(dataset, tmp_path):
+    """privileged_goal_point "landmark_in_sight": the fridge's row, zeroed behind the wall."""
+    from difnav_policy.data.landmarks import LandmarkSight
+    from difnav_policy.training.train import train
+    from difnav_sim.scenes.scene import load_scene
+    from difnav_sim.tasks.landmarks import LandmarkVisibility
+
+    poses = [(2.0, 5.0, 0.0, 0.0), (3.0, 5.0, 0.0, 0.0), (4.0, 5.0, 0.0, 0.0), (3.0, 1.0, 0.0, 0.0)]
+    bags = tmp_path / "bags"
+    write_episode_record(bags / "ep0", record_at(poses, [7.0, 5.0, 0.0]))
+    config = dataclasses.replace(small_config(), privileged_goal=True, privileged_goal_point="landmark_in_sight")
+    out = tmp_path / "sight.pt"
+    train(config, [bags], out, steps=2, batch_size=2, cache_dir=tmp_path / "cache", progress=False,
+          scene_dirs=(str(dataset),))
+    with pytest.raises(ValueError, match="dataset folders"):
+        train(config, [bags], tmp_path / "no_scenes.pt", steps=1, batch_size=2, cache_dir=tmp_path / "cache",
+              progress=False)
+    scene = load_scene(dataset / "scenes" / "room" / "room.glb")
+    sight = LandmarkSight(scene, [7.0, 5.0, 0.0], LandmarkVisibility(scene.mesh))
+    assert sight.row((2.0, 5.0, 0.0, 0.0)).tolist() == pytest.approx([0.6, 0.0, 0.565, 1.0], abs=1e-6)
+    assert sight.row((3.0, 1.0, 0.0, 0.0))[3] == 0.0  # behind the wall
+    assert not LandmarkSight(scene, [2.0, 2.0, 0.0], sight.visibility).row((2.0, 5.0, 0.0, 0.0)).any()
+    policy = tiny_policy(privileged_goal=True, privileged_goal_point="landmark_in_sight").eval()
+    batch = landmark_batch()  # row 0 in sight, row 1 not
+    with torch.no_grad():
+        before = policy.state_encoder.encode(batch).state
+        batch["landmark"][:, :3] += 0.3
+        after = policy.state_encoder.encode(batch).state
+    assert not torch.allclose(before[0], after[0])
+    assert torch.allclose(before[1], after[1])  # the place of a landmark out of sight is not read
+
+
 def test_the_landmark_control_gives_stop_signals_the_true_landmark(dataset, tmp_path):
     from difnav_policy.checkpoint import save_checkpoint
     from difnav_policy.evaluation.stop_signals import main

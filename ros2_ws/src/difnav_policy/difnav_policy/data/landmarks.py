@@ -25,12 +25,11 @@ from typing import Sequence
 
 import numpy as np
 
-from ..history import GOAL_SCALE_M
+from ..history import GOAL_SCALE_M, LANDMARK_DIM
 from .records import EpisodeRecord
 
 log = logging.getLogger(__name__)
 
-LANDMARK_DIM = 4
 MESH_SUFFIXES = (".glb", ".gltf", ".ply", ".obj")
 
 
@@ -78,6 +77,25 @@ class SceneFinder:
         if scene_id not in self._scenes:
             self._scenes[scene_id] = load_scene(self.path(scene_id))
         return self._scenes[scene_id]
+
+
+class LandmarkSight:
+    """The named landmark's row at any pose of one episode, from its scene: what a perfect
+    detector of the named thing sees (the input of privileged_goal_point "landmark_in_sight").
+    visibility: a LandmarkVisibility of the scene's mesh, to share between episodes."""
+
+    def __init__(self, scene, goal, visibility):
+        from difnav_sim.tasks.landmarks import goal_landmark
+
+        self.landmark = goal_landmark(scene.annotations, goal)
+        self.visibility = visibility
+
+    def row(self, pose) -> np.ndarray:
+        """[LANDMARK_DIM] at an (x, y, z, yaw) pose; zeros where the clause names only a room."""
+        if self.landmark is None:
+            return np.zeros(LANDMARK_DIM, dtype=np.float32)
+        visible = bool(self.visibility.visible(self.landmark, [pose])[0])
+        return np.asarray(landmark_vector(self.landmark, pose, visible), dtype=np.float32)
 
 
 def landmark_targets(record: EpisodeRecord, scene, visibility) -> np.ndarray:

@@ -16,7 +16,7 @@ SAMPLE_SELECTIONS = ("medoid", "first", "random")
 SCHEDULERS = ("ddpm", "ddim")
 RGB_NORMALISATIONS = ("efficientnet_lite", "imagenet")
 GOAL_HEAD_KINDS = ("mlp", "view_pointer", "landmark_pointer")
-PRIVILEGED_GOAL_POINTS = ("goal", "stated")
+PRIVILEGED_GOAL_POINTS = ("goal", "stated", "landmark_in_sight")
 STOP_SIGNALS = ("distance_head", "goal_head")
 # Removed field that older checkpoints still store, always as {}; from_dict drops it.
 LEGACY_EMPTY_KEY = "extra"
@@ -89,7 +89,11 @@ class DifNavConfig:
             precisely as its words say it (the named object's box centre or the doorway's centre,
             else the centre of the goal's room; difnav_sim.tasks.landmarks.stated_goal): the
             words grounded perfectly in the map, so the control measures what the words
-            themselves allow. Training it needs the dataset folders (TrainConfig.scene_dirs).
+            themselves allow. "landmark_in_sight": the named object or doorway (forward, left,
+            distance to it, 1) only while it is in the camera's line of sight, else zeros, and
+            nothing for a clause that names only a room: a perfect detector of the named thing,
+            the input a landmark detector could give. Both need the dataset folders for training
+            (TrainConfig.scene_dirs).
         detach_history_panoramas: Training speed, not in the paper: encode the past panoramas
             (depth CNN and panorama transformer) without gradient, so their trajectory tokens are
             constants of the backward pass and only the current panorama trains the panorama

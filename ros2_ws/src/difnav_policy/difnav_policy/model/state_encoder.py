@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn as nn
 
-from ..history import GOAL_DIM, HISTORY_GEOMETRY_DIM, PROGRESS_DIM, STEP_SCALE
+from ..history import GOAL_DIM, HISTORY_GEOMETRY_DIM, LANDMARK_DIM, PROGRESS_DIM, STEP_SCALE
 from .config import DifNavConfig
 from .encoders import MINILM_DIM, DepthCNN
 
@@ -126,9 +126,10 @@ class StateEncoder(nn.Module):
         self.step_embedding = nn.Embedding(config.max_step_embedding, d)
         self.modality_embedding = nn.Embedding(2, d)
         self.progress_proj = LinearLN(PROGRESS_DIM, d) if config.episode_progress else None
-        self.goal_proj = LinearLN(GOAL_DIM, d) if config.privileged_goal else None
-        # the batch key of the privileged point (history.build_policy_batch)
-        self.goal_key = "stated_goal" if config.privileged_goal_point == "stated" else "goal"
+        # the batch key and width of the privileged point (history.build_policy_batch)
+        self.goal_key, self.goal_dim = {"goal": ("goal", GOAL_DIM), "stated": ("stated_goal", GOAL_DIM),
+                                        "landmark_in_sight": ("landmark", LANDMARK_DIM)}[config.privileged_goal_point]
+        self.goal_proj = LinearLN(self.goal_dim, d) if config.privileged_goal else None
         self.cross_layers = nn.ModuleList(CrossModalLayer(config) for _ in range(config.cross_modal_layers))
         self.out_norm = nn.LayerNorm(d)
 
@@ -219,14 +220,17 @@ class StateEncoder(nn.Module):
         traj = pooled + self.geometry_proj(all_geom) + self.step_embedding(steps) + self.modality_embedding.weight[1]
         # Optional inputs of the current point only (the episode's progress, the privileged goal).
         for flag, key, proj, dim in (("episode_progress", "progress", self.progress_proj, PROGRESS_DIM),
-                                     ("privileged_goal", self.goal_key, self.goal_proj, GOAL_DIM)):
+                                     ("privileged_goal", self.goal_key, self.goal_proj, self.goal_dim)):
             if proj is None:
                 continue
             value = batch.get(key)
             if value is None or value.shape != (b, dim):
                 raise ValueError(f"{flag} needs {key} [{b}, {dim}], got "
                                  f"{None if value is None else tuple(value.shape)}")
-            traj = torch.cat([traj[:, :1] + proj(value.float())[:, None], traj[:, 1:]], dim=1)
+            value = value.float()
+            if key == "landmark":  # out of sight, the landmark's place is not given
+                value = value * value[:, 3:4]
+            traj = torch.cat([traj[:, :1] + proj(value)[:, None], traj[:, 1:]], dim=1)
         pano = pano_now + self.modality_embedding.weight[0]
         traj_pad = ~valid
 

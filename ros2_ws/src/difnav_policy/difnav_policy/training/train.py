@@ -157,8 +157,10 @@ def load_training_data(policy: DifNavPolicy, bag_dirs: Sequence[str | os.PathLik
 
 
 def reads_landmarks(policy: DifNavPolicy) -> bool:
-    """Whether the policy's loss needs the goal landmark's targets (TrainConfig.scene_dirs)."""
-    return getattr(policy.goal_head, "target_key", None) == "landmark"
+    """Whether the policy needs the goal landmark's rows (TrainConfig.scene_dirs): a landmark
+    pointer's targets, or the perfect-detector control's input."""
+    return (getattr(policy.goal_head, "target_key", None) == "landmark"
+            or (policy.config.privileged_goal and policy.config.privileged_goal_point == "landmark_in_sight"))
 
 
 def reads_stated_goal(policy: DifNavPolicy) -> bool:
@@ -367,8 +369,9 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
     policy.to(dev)
 
     if reads_landmarks(policy) and not settings.scene_dirs:
-        raise ValueError("goal_head_kind 'landmark_pointer' trains on the goal landmark's targets: give the "
-                         "dataset folders the bags were recorded in (TrainConfig.scene_dirs, --scene-dirs)")
+        raise ValueError("goal_head_kind 'landmark_pointer' and privileged_goal_point 'landmark_in_sight' read "
+                         "the goal landmark's rows: give the dataset folders the bags were recorded in "
+                         "(TrainConfig.scene_dirs, --scene-dirs)")
     if reads_stated_goal(policy) and not settings.scene_dirs:
         raise ValueError("privileged_goal_point 'stated' reads the point the instruction names: give the "
                          "dataset folders the bags were recorded in (TrainConfig.scene_dirs, --scene-dirs)")
