@@ -61,12 +61,17 @@ def test_goal_vector_is_in_the_agent_frame():
     assert goal_vector((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))[:2] == pytest.approx([-0.1, 0.0])
 
 
-def test_a_point_goal_policy_runs_in_process_and_needs_its_goal(env):
+def privileged_agent(point: str) -> NavigatorAgent:
+    """A tiny untrained privileged_goal agent with the given privileged_goal_point."""
     config = DifNavConfig(rgb_hw=(16, 16), depth_hw=(16, 16), rgb_input_size=32, depth_input_size=16,
                           hidden_size=32, num_heads=2, down_dims=(16, 32), diffusion_step_embed_dim=16,
-                          distance_mlp=(16,), privileged_goal=True)
+                          distance_mlp=(16,), privileged_goal=True, privileged_goal_point=point)
     torch.manual_seed(0)
-    agent = NavigatorAgent(DifNavPolicy(config), num_samples=2, seed=0, optimize=False)
+    return NavigatorAgent(DifNavPolicy(config), num_samples=2, seed=0, optimize=False)
+
+
+def test_a_point_goal_policy_runs_in_process_and_needs_its_goal(env):
+    agent = privileged_agent("goal")
     with pytest.raises(ValueError, match="privileged_goal"):
         agent.reset("walk to the sofa")
     rollout = InProcessRollout(env, agent, RolloutOptions(alpha=0.0, never_stop=True))
@@ -76,11 +81,7 @@ def test_a_point_goal_policy_runs_in_process_and_needs_its_goal(env):
 
 
 def test_a_stated_goal_policy_gets_the_point_its_instruction_names(env):
-    config = DifNavConfig(rgb_hw=(16, 16), depth_hw=(16, 16), rgb_input_size=32, depth_input_size=16,
-                          hidden_size=32, num_heads=2, down_dims=(16, 32), diffusion_step_embed_dim=16,
-                          distance_mlp=(16,), privileged_goal=True, privileged_goal_point="stated")
-    torch.manual_seed(0)
-    agent = NavigatorAgent(DifNavPolicy(config), num_samples=2, seed=0, optimize=False)
+    agent = privileged_agent("stated")
     with pytest.raises(ValueError, match="the point its instruction names"):
         agent.reset("walk to the sofa", goal=[1.0, 2.0, 0.0])
     outcome = InProcessRollout(env, agent, RolloutOptions(alpha=0.0, never_stop=True)).run(env.episode_ids[0])
@@ -91,11 +92,7 @@ def test_a_stated_goal_policy_gets_the_point_its_instruction_names(env):
 
 
 def test_a_perfect_detector_policy_gets_the_landmarks_row_at_every_decision(env):
-    config = DifNavConfig(rgb_hw=(16, 16), depth_hw=(16, 16), rgb_input_size=32, depth_input_size=16,
-                          hidden_size=32, num_heads=2, down_dims=(16, 32), diffusion_step_embed_dim=16,
-                          distance_mlp=(16,), privileged_goal=True, privileged_goal_point="landmark_in_sight")
-    torch.manual_seed(0)
-    agent = NavigatorAgent(DifNavPolicy(config), num_samples=2, seed=0, optimize=False)
+    agent = privileged_agent("landmark_in_sight")
     agent.reset("walk to the sofa")
     observation = env.reset(env.episode_ids[0])
     with pytest.raises(ValueError, match="perfect-landmark-detector"):
