@@ -13,7 +13,9 @@ S_t = the output of the current point's trajectory token (after a final LayerNor
 With config.episode_progress (not in the paper) the current token also gets
 LN(W_p [decisions / 75, path / 30 m]) of the whole episode so far. With config.privileged_goal
 (a diagnosis control, not DifNav) it gets LN(W_g [goal forward, left, distance] / 10 m), of
-the episode's goal or, with privileged_goal_point "stated", of the point the instruction names.
+the episode's goal or, with privileged_goal_point "stated", of the point the instruction names;
+with "landmark_in_sight", LN(W_g [landmark forward, left, distance, 1]) while the named landmark
+is in sight and LN(W_g 0) otherwise.
 With config.detach_history_panoramas (training speed, not in the paper) the past panoramas are
 encoded without gradient during training.
 """
