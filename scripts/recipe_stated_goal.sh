@@ -6,8 +6,8 @@
 # doorway's centre, else the centre of the goal's room; difnav_sim.tasks.landmarks.stated_goal):
 # the words grounded perfectly in the map. Its SR bounds what reading the instruction can give
 # this motion and stop; PG1 - SG1 is what the words leave unsaid, SG1 - R1 what the policy fails
-# to ground. PG1B is PG1's control on the same data and budget as SG1. SGV is the same with a perfect detector of the named thing instead
-# (privileged_goal_point=landmark_in_sight: the named object's or doorway's place only while it is
+# to ground. PG1B is PG1's control on the same data and budget as SG1. SGV is the same with a
+# perfect detector of the named thing instead (privileged_goal_point=landmark_in_sight: the named object's or doorway's place only while it is
 # in the camera's line of sight, nothing for a room): the input a landmark detector could give.
 #   scripts/recipe_stated_goal.sh [OUT] [DATA] [R1DIR]  (defaults runs/s16, runs/s14: goal_data's
 #   bags, runs/s15: R1 and its never-stop replays, scripts/recipe_landmark.sh)
@@ -57,7 +57,7 @@ measured() {
 control sg1 privileged_goal=true privileged_goal_point=stated
 measured sg1 holdout data/big train $data/holdout_ids.txt
 measured sg1 val_seen data/default val_seen
-# PG1's control on the same data and budget (PG1 of session 13 trained on 2x the rollouts): the goal itself
+# PG1's control on SG1's data and budget (session 13's PG1 had twice the samples, 1,413 rollouts): the goal itself
 control pg1b privileged_goal=true
 measured pg1b holdout data/big train $data/holdout_ids.txt
 measured pg1b val_seen data/default val_seen
