@@ -206,8 +206,7 @@ class NavigatorAgent:
         privileged_goal checkpoint with privileged_goal_point "landmark_in_sight" only."""
         if self._instr is None:
             raise RuntimeError("call reset(instruction) before decide()")
-        if self.config.privileged_goal and self.config.privileged_goal_point == "landmark_in_sight" \
-                and landmark is None:
+        if self.config.privileged_goal_point == "landmark_in_sight" and landmark is None:
             raise ValueError("this checkpoint is a perfect-landmark-detector control: it needs the named "
                              "landmark's row at every decision, which only in-process evaluation gives")
         t0 = time.perf_counter()

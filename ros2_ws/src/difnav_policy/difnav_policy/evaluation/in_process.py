@@ -72,8 +72,7 @@ class InProcessRollout:
 
     def _landmark_sight(self, episode):
         """The named landmark's sight for a perfect-detector control only (None otherwise)."""
-        config = self.agent.config
-        if not (config.privileged_goal and config.privileged_goal_point == "landmark_in_sight"):
+        if self.agent.config.privileged_goal_point != "landmark_in_sight":  # implies privileged_goal
             return None
         from difnav_sim.tasks.landmarks import LandmarkVisibility
 

@@ -160,12 +160,12 @@ def reads_landmarks(policy: DifNavPolicy) -> bool:
     """Whether the policy needs the goal landmark's rows (TrainConfig.scene_dirs): a landmark
     pointer's targets, or the perfect-detector control's input."""
     return (getattr(policy.goal_head, "target_key", None) == "landmark"
-            or (policy.config.privileged_goal and policy.config.privileged_goal_point == "landmark_in_sight"))
+            or policy.config.privileged_goal_point == "landmark_in_sight")  # implies privileged_goal
 
 
 def reads_stated_goal(policy: DifNavPolicy) -> bool:
     """Whether the policy's state reads the point the instruction names (TrainConfig.scene_dirs)."""
-    return policy.config.privileged_goal and policy.config.privileged_goal_point == "stated"
+    return policy.config.privileged_goal_point == "stated"  # implies privileged_goal (DifNavConfig.validate)
 
 
 def trains_distance(policy: DifNavPolicy) -> bool:
