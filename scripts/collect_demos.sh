@@ -6,7 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 . ./env.sh
 out=$1
-collect() { OMP_NUM_THREADS=1 python -m difnav_policy.evaluation.in_process collect "$@"; }
+collect() { OMP_NUM_THREADS=1 python -m difnav_policy.cli.in_process collect "$@"; }
 [ -d data/default ] || ros2 run difnav_sim make_dataset --no-progress
 [ -f "$out/bags/expert/collect_summary.json" ] || collect --split train --out "$out/bags/expert"
 [ -f "$out/bags/dart1/collect_summary.json" ] || collect --split train --dart-noise-deg 25 --seed 1 --out "$out/bags/dart1"

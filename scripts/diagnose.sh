@@ -7,7 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 . ./env.sh
 ckpt=${1:?checkpoint}; out=${2:?output directory}; per=${3:-8}
-run() { python -m difnav_policy.evaluation.in_process eval --checkpoint "$ckpt" --per-category "$per" "$@"; }
+run() { python -m difnav_policy.cli.in_process eval --checkpoint "$ckpt" --per-category "$per" "$@"; }
 run --split val_seen --out "$out/val_seen" | tail -1
 run --split train --out "$out/train" | tail -1
 run --split val_seen --never-stop --out "$out/val_seen_never_stop" | tail -1

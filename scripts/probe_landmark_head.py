@@ -21,7 +21,7 @@ from difnav_policy.checkpoint import load_checkpoint
 from difnav_policy.data.features import PackedSamples
 from difnav_policy.history import GOAL_SCALE_M
 from difnav_policy.model.goal_head import LandmarkPointerHead, nearest_view
-from difnav_policy.training.train import load_training_data
+from difnav_policy.data.training_data import load_training_data
 
 
 @torch.no_grad()

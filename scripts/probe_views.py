@@ -2,7 +2,7 @@
 """Linear probe: can one view's cached RGB feature tell whether a scene object is in that view?
 
 Trains a logistic regression from a view's frozen EfficientNet-Lite0 feature (the feature cache
-of `python -m difnav_policy.data.features`) to "object k lies within +-40 deg of the view's axis,
+of `python -m difnav_policy.cli.features`) to "object k lies within +-40 deg of the view's axis,
 in the agent's room, closer than 8 m", for every object of the scenes of the training bags, and
 prints the AUC per object on the held-out bags (a table and the mean). Occlusion is ignored, so
 the labels are approximate. A high AUC means resolution and encoder are not what keeps the
@@ -23,7 +23,8 @@ import numpy as np
 import torch
 
 from difnav_policy.model.policy import DifNavPolicy
-from difnav_policy.training.train import load_config, load_training_data
+from difnav_policy.data.training_data import load_training_data
+from difnav_policy.model.config import load_config
 
 VIEW_HALF_ANGLE_DEG = 40.0
 MAX_RANGE_M = 8.0

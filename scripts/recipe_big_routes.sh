@@ -13,13 +13,13 @@ cd "$(dirname "$0")/.."
 export OMP_NUM_THREADS=1
 out=${1:-runs/s6}
 bundled=ros2_ws/src/difnav_policy/config/bundled.json
-eval_run() { python -m difnav_policy.evaluation.in_process eval --dataset data/big "$@"; }
+eval_run() { python -m difnav_policy.cli.in_process eval --dataset data/big "$@"; }
 
 # E6 (session 5), unless given: OUT/e6/e6_goal_pano.pt
 e6=$out/e6/e6_goal_pano.pt
 if [ ! -f "$out/e6/.done" ]; then
   scripts/collect_demos.sh "$out/e6"
-  python -m difnav_policy.data.features --config "$bundled" "$out/e6/bags/expert" "$out/e6/bags/dart1"
+  python -m difnav_policy.cli.features --config "$bundled" "$out/e6/bags/expert" "$out/e6/bags/dart1"
   python - "$bundled" "$out/e6/goal_aux_pano_attn.json" <<'PY'
 import json, sys
 json.dump({**json.load(open(sys.argv[1])), "goal_auxiliary_weight": 0.5,
@@ -34,7 +34,7 @@ fi
 # data/big, its demonstrations, the held-out part of train
 [ -d data/big ] || ros2 run difnav_sim make_dataset --out data/big --extra-train-routes-per-scene 120 \
   --extra-train-scenes-per-category 2 --goals-per-start 3 --val-episodes-per-scene 8 --no-progress
-collect() { python -m difnav_policy.evaluation.in_process collect --dataset data/big "$@"; }
+collect() { python -m difnav_policy.cli.in_process collect --dataset data/big "$@"; }
 [ -f "$out/bags/expert/collect_summary.json" ] || collect --split train --episodes 1440 --out "$out/bags/expert" &
 [ -f "$out/bags/dart1/collect_summary.json" ] || collect --split train --skip 1440 --episodes 1440 \
   --dart-noise-deg 25 --seed 1 --out "$out/bags/dart1" &
@@ -42,8 +42,8 @@ wait
 [ -f "$out/bags/val_seen_expert/collect_summary.json" ] || collect --split val_seen --out "$out/bags/val_seen_expert"
 python scripts/holdout_routes.py data/big data/default --out "$out/holdout_ids.txt" \
   --exclude "$out/bags/expert" "$out/bags/dart1"
-python -m difnav_policy.data.features --config "$bundled" "$out/bags/expert" &
-python -m difnav_policy.data.features --config "$bundled" "$out/bags/dart1" "$out/bags/expert_holdout" &
+python -m difnav_policy.cli.features --config "$bundled" "$out/bags/expert" &
+python -m difnav_policy.cli.features --config "$bundled" "$out/bags/dart1" "$out/bags/expert_holdout" &
 wait
 
 # E7
@@ -69,4 +69,4 @@ for split in val_seen val_unseen; do
   eval_run --checkpoint "$out/e7.pt" --split $split --stop-threshold "$best" --out "$out/eval_e7_$split" &
 done
 wait
-python -m difnav_policy.training.validation --checkpoint "$out/e7.pt" --bags "$out/bags/val_seen_expert" | tee "$out/ground_e7.md"
+python -m difnav_policy.cli.validation --checkpoint "$out/e7.pt" --bags "$out/bags/val_seen_expert" | tee "$out/ground_e7.md"

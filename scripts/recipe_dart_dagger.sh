@@ -8,7 +8,7 @@ cd "$(dirname "$0")/.."
 . ./env.sh
 export OMP_NUM_THREADS=1
 out=${1:-runs/q}
-collect() { python -m difnav_policy.evaluation.in_process collect "$@"; }
+collect() { python -m difnav_policy.cli.in_process collect "$@"; }
 scripts/collect_demos.sh "$out"
 ros2 run difnav_policy train --bags "$out/bags/expert" "$out/bags/dart1" --val-bags "$out/bags/val_seen_expert" \
   --config ros2_ws/src/difnav_policy/config/bundled.json --steps 2000 --batch-size 64 --lr 5e-4 \
@@ -18,4 +18,4 @@ ros2 run difnav_policy train --bags "$out/bags/expert" "$out/bags/dart1" --val-b
 ros2 run difnav_policy train --bags "$out/bags/expert" "$out/bags/dart1" "$out/bags/round1" \
   --val-bags "$out/bags/val_seen_expert" --init "$out/e1_lang.pt" --steps 600 --batch-size 64 \
   --lr 2e-4 --num-threads 2 --val-every 200 --out "$out/e3_round1.pt"
-python -m difnav_policy.evaluation.in_process eval --checkpoint "$out/e3_round1.pt" --split val_seen --out "$out/eval_val_seen"
+python -m difnav_policy.cli.in_process eval --checkpoint "$out/e3_round1.pt" --split val_seen --out "$out/eval_val_seen"

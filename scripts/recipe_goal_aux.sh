@@ -11,7 +11,7 @@ export OMP_NUM_THREADS=1
 out=${1:-runs/q}
 scripts/collect_demos.sh "$out"
 bundled=ros2_ws/src/difnav_policy/config/bundled.json
-python -m difnav_policy.data.features --config "$bundled" "$out/bags/expert" "$out/bags/dart1" "$out/bags/val_seen_expert"
+python -m difnav_policy.cli.features --config "$bundled" "$out/bags/expert" "$out/bags/dart1" "$out/bags/val_seen_expert"
 mkdir -p "$out/configs"
 python - "$bundled" "$out/configs" <<'PY'
 import json, sys
@@ -26,8 +26,8 @@ for run in "e1b_lang $bundled" "e5_goal $out/configs/goal_aux.json" "e6_goal_pan
     --config "$2" --steps 2000 --batch-size 64 --lr 5e-4 --num-threads 2 --checkpoint-every 250 --val-every 250 \
     --resume --out "$out/$1.pt"
   for split in val_seen val_unseen; do
-    python -m difnav_policy.evaluation.in_process eval --checkpoint "$out/$1.pt" --split $split --out "$out/eval_$1_$split"
+    python -m difnav_policy.cli.in_process eval --checkpoint "$out/$1.pt" --split $split --out "$out/eval_$1_$split"
   done
-  python -m difnav_policy.training.validation --checkpoint "$out/$1.pt" --bags "$out/bags/val_seen_expert" | tee "$out/ground_$1.md"
+  python -m difnav_policy.cli.validation --checkpoint "$out/$1.pt" --bags "$out/bags/val_seen_expert" | tee "$out/ground_$1.md"
 done
 python scripts/probe_views.py --train "$out/bags/expert" --test "$out/bags/val_seen_expert" | tee "$out/probe_views.md"

@@ -27,7 +27,7 @@ r1_rollouts() {
   local part=$1 split=$2 dataset=$3
   shift 3
   for seed in 0 1; do
-    [ -f $out/bags/r1_${part}_ns_s$seed/collect_summary.json ] || python -m difnav_policy.evaluation.in_process \
+    [ -f $out/bags/r1_${part}_ns_s$seed/collect_summary.json ] || python -m difnav_policy.cli.in_process \
       collect --dataset $dataset --split $split --checkpoint $r1 --alpha 0 --never-stop --seed $seed --resume \
       --out $out/bags/r1_${part}_ns_s$seed "$@" > $out/collect_${part}_s$seed.log 2>&1 &
   done

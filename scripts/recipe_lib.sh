@@ -18,7 +18,7 @@ if [ ! -s $bundle ]; then
     echo "E7 (commit 6b82210) is not in this clone's history: clone without --depth" >&2; exit 1; }
   mv $bundle.part $bundle
 fi
-rollouts() { python -m difnav_policy.evaluation.in_process collect --dataset data/big --split train "$@"; }
+rollouts() { python -m difnav_policy.cli.in_process collect --dataset data/big --split train "$@"; }
 # never_stop CKPT DIR SKIP EPISODES SEED: the policy alone on training routes, its stop ignored,
 # every state labelled by the expert (DAgger's rollouts); skipped when DIR is complete, resumed
 # when it was interrupted
@@ -27,7 +27,7 @@ never_stop() {
   [ -f $dir/collect_summary.json ] || rollouts --checkpoint $ckpt --alpha 0 --never-stop --max-steps 45 \
     --num-samples 8 --skip $skip --episodes $episodes --seed $seed --resume --out $dir
 }
-features() { python -m difnav_policy.data.features --config ros2_ws/src/difnav_policy/config/bundled.json "$@"; }
+features() { python -m difnav_policy.cli.features --config ros2_ws/src/difnav_policy/config/bundled.json "$@"; }
 # own_rollouts CKPT DIR_A SKIP_A DIR_B SKIP_B EPISODES IDS_OUT IDS: never_stop CKPT into two
 # directories side by side (seeds 31 and 32), the held-out routes moved out of both (the script is
 # seeded: IDS_OUT must equal IDS, the ids of the round before), and their feature caches
@@ -53,7 +53,7 @@ trace() {
   head -n $h $ids > $dir/ids_a.txt
   tail -n +$((h + 1)) $ids > $dir/ids_b.txt
   for half in a b; do
-    python -m difnav_policy.evaluation.in_process eval --dataset data/big --split train --checkpoint $ckpt \
+    python -m difnav_policy.cli.in_process eval --dataset data/big --split train --checkpoint $ckpt \
       --episode-ids $dir/ids_$half.txt --never-stop --trace --seed $seed --plots 0 --out $dir/$half "$@" \
       > $dir/$half.log 2>&1 &
   done
@@ -98,7 +98,7 @@ goal_data() {
   wait
   [ -f $out/holdout_ids.txt ] || python scripts/holdout_routes.py data/big data/default --out $out/holdout_ids.txt \
     --exclude $out/bags/expert $out/bags/dart1
-  [ -f $out/bags/val_seen_expert/collect_summary.json ] || python -m difnav_policy.evaluation.in_process collect \
+  [ -f $out/bags/val_seen_expert/collect_summary.json ] || python -m difnav_policy.cli.in_process collect \
     --dataset data/big --split val_seen --out $out/bags/val_seen_expert
   features $out/bags/expert $out/bags/val_seen_expert &
   features $out/bags/dart1 $out/bags/expert_holdout $out/bags/dart1_holdout &

@@ -14,15 +14,15 @@ cd "$(dirname "$0")/.."
 export OMP_NUM_THREADS=1
 out=${1:-runs/q}
 config=ros2_ws/src/difnav_policy/config/bundled.json
-collect() { python -m difnav_policy.evaluation.in_process collect "$@"; }
-cache() { python -m difnav_policy.data.features --config "$config" --no-progress "$@"; }
+collect() { python -m difnav_policy.cli.in_process collect "$@"; }
+cache() { python -m difnav_policy.cli.features --config "$config" --no-progress "$@"; }
 done_in() { [ -f "$1/collect_summary.json" ]; }
-train() { python -m difnav_policy.training.train --val-bags "$out/bags/val_seen_expert" --batch-size 64 \
+train() { python -m difnav_policy.cli.train --val-bags "$out/bags/val_seen_expert" --batch-size 64 \
   --num-threads 2 --checkpoint-every 500 --val-every 500 --resume "$@"; }
 evaluate() {  # whole val_seen in process, and the grounding table
-  [ -f "$out/eval_$1/summary.json" ] || python -m difnav_policy.evaluation.in_process eval \
+  [ -f "$out/eval_$1/summary.json" ] || python -m difnav_policy.cli.in_process eval \
     --checkpoint "$out/$1.pt" --dataset data/default --split val_seen --out "$out/eval_$1"
-  python -m difnav_policy.training.validation --checkpoint "$out/$1.pt" --bags "$out/bags/val_seen_expert" \
+  python -m difnav_policy.cli.validation --checkpoint "$out/$1.pt" --bags "$out/bags/val_seen_expert" \
     > "$out/$1.grounding.md"
 }
 [ -f data/default/dataset.json ] || python -m difnav_sim.tasks.dataset --out data/default --no-progress \
@@ -50,5 +50,5 @@ train --bags "${more[@]}" --init "$out/e4b_shared.pt" --steps 1500 --lr 3e-4 --o
 train --bags "${more[@]}" --init "$out/e4b_shared.pt" --steps 1500 --lr 3e-4 --hard-decision-weight 4 \
   --out "$out/c2_hard.pt"
 for model in e4a_unique e4b_shared c1_more c2_hard; do evaluate "$model"; done
-python -m difnav_policy.evaluation.report E4a=$out/eval_e4a_unique E4b=$out/eval_e4b_shared \
+python -m difnav_policy.cli.report E4a=$out/eval_e4a_unique E4b=$out/eval_e4b_shared \
   C1=$out/eval_c1_more C2=$out/eval_c2_hard --out "$out/levers.md"

@@ -42,7 +42,7 @@ measured() {
     if [ -n "$ids" ]; then
       trace $out/$name.pt $dir $seed $ids --dataset $dataset --split $split
     else
-      python -m difnav_policy.evaluation.in_process eval --dataset $dataset --split $split \
+      python -m difnav_policy.cli.in_process eval --dataset $dataset --split $split \
         --checkpoint $out/$name.pt --never-stop --trace --seed $seed --plots 0 --out $dir > $dir.log 2>&1 &
     fi
   done

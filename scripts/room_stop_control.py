@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from difnav_policy.data.bags import read_episode_bag
-from difnav_sim.tasks.dataset import split_path
+from difnav_sim.tasks.episode import split_path
 from difnav_sim.tasks.episode import load_r2r
 from difnav_sim.tasks.landmarks import annotations_reader, episode_landmark_kinds
 

@@ -8,7 +8,7 @@ import pytest
 
 from difnav_policy.experiments import ablations
 from difnav_policy.experiments.ablations import FAMILIES, PAPER, main, variant_config
-from difnav_policy.training.train import load_config
+from difnav_policy.model.config import load_config
 
 from conftest import TINY_SIZE
 

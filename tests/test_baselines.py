@@ -4,7 +4,8 @@ import json
 
 import pytest
 
-from difnav_policy.evaluation.evaluate import evaluate, main
+from difnav_policy.cli.evaluate import main
+from difnav_policy.evaluation.evaluate import evaluate
 
 
 def test_oracle_bound_succeeds_on_every_episode(tiny_dataset, tmp_path, capsys):

@@ -2,7 +2,7 @@
 
 import json
 
-from difnav_policy.evaluation.evaluate import main
+from difnav_policy.cli.evaluate import main
 
 
 def test_evaluate_writes_results_table_and_pictures(tiny_dataset, tiny_checkpoint, tmp_path, capsys):

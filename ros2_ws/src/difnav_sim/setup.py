@@ -23,7 +23,7 @@ setup(
     entry_points={
         "console_scripts": [
             "simulator = difnav_sim.nodes.simulator_node:main",
-            "make_dataset = difnav_sim.tasks.dataset:main",
+            "make_dataset = difnav_sim.cli.make_dataset:main",
         ],
     },
 )

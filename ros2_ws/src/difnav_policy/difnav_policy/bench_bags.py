@@ -16,7 +16,7 @@ time per bag, and checks the round trip: rgb equal, 32FC1 depth bit-exact (NaN w
 depth within 0.5 mm (its worst error is printed). Times are wall clock on whatever else the
 machine runs: compare variants of one run. Episodes to measure come from, e.g.:
 
-    python -m difnav_policy.evaluation.in_process collect --split val_seen --episodes 6 \\
+    python -m difnav_policy.cli.in_process collect --split val_seen --episodes 6 \\
         --width 128 --out /tmp/bagbench_128
 """
 

@@ -64,7 +64,7 @@ def build_policy(name: str, **overrides) -> DifNavPolicy:
             policy = DifNavPolicy(config)
             policy.load_state_dict(state)
         return policy.eval()
-    from .training.train import load_config
+    from .model.config import load_config
 
     if name == "bundled":
         from .resources import package_share_file

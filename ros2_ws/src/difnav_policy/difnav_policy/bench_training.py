@@ -40,12 +40,13 @@ import torch
 
 from .checkpoint import read_checkpoint_config
 from .history import GOAL_DIM, HISTORY_GEOMETRY_DIM, PROGRESS_DIM
+from .model.config import load_config
 from .model.encoders import MINILM_DIM
 from .model.policy import DifNavPolicy
 from .model.state_encoder import StateEncoder
 from .resources import package_share_file
-from .training.train import (EMA_POWER, freeze_all_but, frozen_depth_cnn, keep_freed_memory, load_config,
-                             make_optimizer, trains_distance)
+from .training.train import (EMA_POWER, freeze_all_but, frozen_depth_cnn, keep_freed_memory, make_optimizer,
+                             trains_distance)
 
 INSTRUCTION_TOKENS = 40  # typical procedural instruction length in MiniLM tokens
 

@@ -144,7 +144,7 @@ def test_training_logs_the_goal_loss_and_its_held_out_bearing(bag_dir, cache_dir
     import dataclasses
     import json
 
-    from difnav_policy.training import validation
+    from difnav_policy.cli import validation
     from difnav_policy.training.train import train
 
     config = dataclasses.replace(small_config(), goal_auxiliary_weight=0.5)

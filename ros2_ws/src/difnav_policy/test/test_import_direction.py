@@ -1,33 +1,47 @@
-"""Imports run one way: experiments -> dagger / evaluation -> graph -> core.
+"""Imports run one way: cli -> experiments -> dagger / evaluation -> graph -> core, and inside
+the core model -> data -> training; the simulator's task modules import each other in one order;
+no installed module imports the research tools (research/, outside the packages).
 
 Every module's imports (lazy ones inside functions included, relative ones resolved) are read
 with ast; nothing is imported. Layers of difnav_policy:
-- experiments/: the studies (the DAgger protocol, the ablations); may import anything.
+- cli/: the command lines of the library modules; may import anything, nothing imports them.
+- experiments/: the studies (the DAgger protocol, the ablations); may import anything but cli.
 - evaluation/ and dagger/: side by side; dagger never imports evaluation, so evaluation's use of
   the DAgger mixing rule (in_process) runs one way and the two never form a cycle.
 - graph/: the process harness; imports neither evaluation, dagger, experiments nor the nodes.
 - core: everything else (model, data, training, baselines, history, agent, checkpoint, ...); the
   node adapters may use the ROS-free DAgger cores (dagger.expert, dagger.mixing) and nothing else
-  of the layers above.
+  of the layers above. Inside it, CORE_ORDER: model imports neither data nor training (nor the
+  agent, the checkpoint files or the nodes), data does not import training.
+difnav_sim.tasks: TASK_ORDER; a task module imports only the task modules before it.
 """
 
 import ast
+import importlib.util
 from pathlib import Path
 
 import pytest
 
 PACKAGE = "difnav_policy"
 ROOT = Path(__file__).resolve().parents[1] / PACKAGE
-UPPER = ("graph", "evaluation", "dagger", "experiments")
+UPPER = ("graph", "evaluation", "dagger", "experiments", "cli")
 # Subpackage -> the difnav_policy subpackages its modules must not import.
 FORBIDDEN = {
-    "graph": {"evaluation", "dagger", "experiments", "nodes"},
-    "evaluation": {"experiments"},
-    "dagger": {"evaluation", "experiments"},
-    "experiments": set(),
+    "graph": {"evaluation", "dagger", "experiments", "nodes", "cli"},
+    "evaluation": {"experiments", "cli"},
+    "dagger": {"evaluation", "experiments", "cli"},
+    "experiments": {"cli"},
+    "cli": set(),
 }
 # What a core module may import of the layers above it.
 CORE_ALLOWED = {"nodes": {"dagger.expert", "dagger.mixing"}}
+# Inside the core: a module of one of these subpackages imports none of the later ones, nor
+# CORE_ALSO_FORBIDDEN's (data -> training would close the circle training -> data -> training).
+CORE_ORDER = ("model", "data", "training")
+CORE_ALSO_FORBIDDEN = {"model": {"agent", "checkpoint", "nodes", "baselines"}, "data": {"agent", "nodes"}}
+# difnav_sim.tasks, in import order: each module may import only those before it.
+TASK_ORDER = ("episode", "metrics", "landmarks", "instructions", "dataset", "env")
+RESEARCH = "research"  # the top-level research tools: never imported by an installed module
 
 
 def module_name(path: Path, root: Path = ROOT) -> str:
@@ -89,12 +103,55 @@ def violations(path: Path, root: Path = ROOT) -> list[str]:
             allowed = CORE_ALLOWED.get(layer, set())
             if not any(target == a or target.startswith(a + ".") for a in allowed):
                 bad.append(module)
+        elif layer in CORE_ORDER and (top in CORE_ORDER[CORE_ORDER.index(layer) + 1:]
+                                      or top in CORE_ALSO_FORBIDDEN.get(layer, ())):
+            bad.append(module)
     return bad
+
+
+def research_imports(path: Path, root: Path) -> list[str]:
+    return sorted(m for m in imported_modules(path, root) if m == RESEARCH or m.startswith(RESEARCH + "."))
+
+
+def task_order_violations(path: Path, root: Path) -> list[str]:
+    """The difnav_sim.tasks modules a task module imports that do not come before it in TASK_ORDER."""
+    own = path.stem
+    if own == "__init__":
+        return []
+    if own not in TASK_ORDER:
+        return [f"{own} (not in TASK_ORDER)"]
+    earlier = set(TASK_ORDER[:TASK_ORDER.index(own)])
+    bad = []
+    for module in sorted(imported_modules(path, root)):
+        parts = module.split(".")
+        if parts[:2] == ["difnav_sim", "tasks"] and len(parts) > 2 and parts[2] not in earlier:
+            bad.append(module)
+    return bad
+
+
+SIM_ROOT = Path(importlib.util.find_spec("difnav_sim").origin).resolve().parent
+TASK_MODULES = sorted((SIM_ROOT / "tasks").glob("*.py"))
+SIM_MODULES = sorted(SIM_ROOT.rglob("*.py"))
 
 
 @pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(ROOT)))
 def test_imports_run_one_way(path):
     assert violations(path) == [], f"{module_name(path)} imports against the layering"
+
+
+@pytest.mark.parametrize("path", TASK_MODULES, ids=lambda p: p.name)
+def test_the_simulators_task_modules_import_in_one_order(path):
+    assert task_order_violations(path, SIM_ROOT) == [], \
+        f"difnav_sim.tasks.{path.stem} imports against TASK_ORDER {TASK_ORDER}"
+
+
+def test_no_installed_module_imports_the_research_tools():
+    found = {}
+    for root, paths in ((ROOT, MODULES), (SIM_ROOT, SIM_MODULES)):
+        for path in paths:
+            if research_imports(path, root):
+                found[module_name(path, root)] = research_imports(path, root)
+    assert found == {}
 
 
 def test_the_checker_sees_relative_lazy_and_from_package_imports(tmp_path):
@@ -112,6 +169,18 @@ def test_the_checker_sees_relative_lazy_and_from_package_imports(tmp_path):
     assert violations(root / "model" / "m.py", root) == ["difnav_policy.experiments.ablations"]
     assert violations(root / "nodes" / "m.py", root) == ["difnav_policy.graph",
                                                          "difnav_policy.graph.stack"]
+    (root / "data" / "m.py").parent.mkdir()
+    (root / "data" / "m.py").write_text("def f():\n    from ..training.train import train\n")
+    assert violations(root / "data" / "m.py", root) == ["difnav_policy.training.train",
+                                                        "difnav_policy.training.train.train"]
+    sim = tmp_path / "difnav_sim"
+    (sim / "tasks").mkdir(parents=True)
+    (sim / "tasks" / "landmarks.py").write_text("def f():\n    from .dataset import split_path\n"
+                                                "from .episode import load_r2r\n")
+    assert task_order_violations(sim / "tasks" / "landmarks.py", sim) == [
+        "difnav_sim.tasks.dataset", "difnav_sim.tasks.dataset.split_path"]
+    (sim / "tasks" / "m.py").write_text("import research.stops\n")
+    assert research_imports(sim / "tasks" / "m.py", sim) == ["research.stops"]
 
 
 def test_the_process_harness_takes_the_qos_profiles_from_their_home():

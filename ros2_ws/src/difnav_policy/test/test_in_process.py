@@ -103,7 +103,7 @@ def test_a_perfect_detector_policy_gets_the_landmarks_row_at_every_decision(env)
 
 def test_the_command_line_evaluates_and_collects(env, tmp_path):
     from difnav_policy.checkpoint import save_checkpoint
-    from difnav_policy.evaluation.in_process import main
+    from difnav_policy.cli.in_process import main
 
     config = DifNavConfig(rgb_hw=(16, 16), depth_hw=(16, 16), rgb_input_size=32, depth_input_size=16,
                           hidden_size=32, num_heads=2, down_dims=(16, 32), diffusion_step_embed_dim=16,
@@ -157,7 +157,7 @@ def test_the_command_line_evaluates_and_collects(env, tmp_path):
 
 
 def test_the_command_line_runs_listed_episode_ids(env, tmp_path):
-    from difnav_policy.evaluation.in_process import main
+    from difnav_policy.cli.in_process import main
 
     from difnav_sim.tasks.episode import load_r2r
 

@@ -146,14 +146,14 @@ def test_the_stated_goal_control_reads_the_named_point_from_the_scene_folders(da
     train(config, [bags], out, steps=2, batch_size=4, cache_dir=tmp_path / "cache", progress=False,
           scene_dirs=(str(dataset),))
     from difnav_policy.checkpoint import load_checkpoint
-    from difnav_policy.training.train import load_training_data
+    from difnav_policy.data.training_data import load_training_data
 
     policy, _ = load_checkpoint(out)
     data = load_training_data(policy, [bags], tmp_path / "cache", scene_dirs=(str(dataset),))
     sample = data.dataset[0]
     # the fridge is 6 m ahead of the first pose (the goal itself is 5 m ahead)
     assert sample["stated_goal"][0].tolist() == pytest.approx([0.6, 0.0, 0.6]) and "goal" in sample
-    from difnav_policy.training import validation
+    from difnav_policy.cli import validation
 
     assert validation.main(["--checkpoint", str(out), "--bags", str(bags), "--scene-dirs", str(dataset)]) == 0
     with pytest.raises(SystemExit):  # without the scenes: a clear error

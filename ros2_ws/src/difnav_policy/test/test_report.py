@@ -51,7 +51,8 @@ def test_summary_counts_routes_and_prints_intervals():
 def test_comparison_table_and_cli(tmp_path, capsys):
     import json
 
-    from difnav_policy.evaluation.report import comparison_table, main, write_results
+    from difnav_policy.cli.report import main
+    from difnav_policy.evaluation.report import comparison_table, write_results
 
     def rows(successes):
         return [{"episode_id": str(i), "trajectory_id": str(i), "scene_category": category,

@@ -13,7 +13,7 @@ from difnav_policy.evaluation.stop_rules import load_traces
 from difnav_policy.evaluation.stop_signals import main, recorded_agreement
 from difnav_policy.history import collate_policy_batches
 from difnav_policy.model import DifNavPolicy
-from difnav_policy.training.train import load_training_data
+from difnav_policy.data.training_data import load_training_data
 from test_train import episode, small_config
 
 

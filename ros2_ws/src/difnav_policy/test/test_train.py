@@ -13,7 +13,9 @@ from difnav_policy.data.bags import write_episode_record
 from difnav_policy.data.features import FeatureCache
 from difnav_policy.data.records import DecisionRecord, EpisodeRecord
 from difnav_policy.model import DifNavConfig, DifNavPolicy
-from difnav_policy.training.train import load_training_data, main, train
+from difnav_policy.cli.train import main
+from difnav_policy.data.training_data import load_training_data
+from difnav_policy.training.train import train
 
 # A small policy so that a few dozen CPU steps overfit a dozen samples.
 CONFIG = dict(rgb_input_size=32, depth_input_size=32, hidden_size=64, num_heads=4,
@@ -194,7 +196,7 @@ def test_wrong_arguments(tmp_path):
 def test_packed_samples_give_the_collated_batches(bag_dir, cache_dir):
     """The packed fast path and the per-sample reference path build the same batch."""
     from difnav_policy.data.features import PackedSamples
-    from difnav_policy.training.train import load_training_data
+    from difnav_policy.data.training_data import load_training_data
 
     data = load_training_data(DifNavPolicy(small_config()), [bag_dir], cache_dir)
     packed = PackedSamples(data.dataset)
@@ -227,7 +229,8 @@ def test_held_out_validation_is_logged_and_plotted(bag_dir, cache_dir, tmp_path)
 
 
 def test_decision_kinds_and_shuffled_instructions():
-    from difnav_policy.training.validation import decision_kinds, shuffled_instructions
+    from difnav_policy.data.samples import decision_kinds
+    from difnav_policy.training.validation import shuffled_instructions
 
     # newest past point straight behind (bearing 180 deg): travel is forward
     behind = [0.05, 0.0, -1.0, 0.05, 0.1]
@@ -243,7 +246,7 @@ def test_decision_kinds_and_shuffled_instructions():
 
 
 def test_grounding_table_cli(bag_dir, cache_dir, tmp_path, capsys, monkeypatch):
-    from difnav_policy.training import validation
+    from difnav_policy.cli import validation
     from difnav_policy.training.train import train
 
     out = tmp_path / "g.pt"
@@ -273,7 +276,8 @@ def test_hard_decisions_can_be_drawn_more_often(bag_dir, cache_dir, tmp_path, ca
 
 def test_frozen_depth_cnn_keeps_its_weights_and_encodes_the_views_once(bag_dir, cache_dir, tmp_path):
     from difnav_policy.data.features import PackedSamples
-    from difnav_policy.training.train import load_training_data, train
+    from difnav_policy.data.training_data import load_training_data
+    from difnav_policy.training.train import train
 
     base = train(small_config(), [bag_dir], tmp_path / "base.pt", steps=2, batch_size=4,
                  cache_dir=cache_dir, progress=False)
@@ -313,7 +317,7 @@ def test_frozen_depth_cnn_keeps_its_weights_and_encodes_the_views_once(bag_dir, 
 def test_float16_feature_tables_halve_the_memory_and_give_float32_batches(bag_dir, cache_dir, tmp_path):
     from difnav_policy.data.features import PackedSamples
     from difnav_policy.training.config import TrainConfig, TrainConfigError
-    from difnav_policy.training.train import parse_args
+    from difnav_policy.cli.train import parse_args
 
     policy = DifNavPolicy(small_config())
     full = PackedSamples(load_training_data(policy, [bag_dir], cache_dir).dataset)
@@ -341,7 +345,7 @@ def test_float16_feature_tables_halve_the_memory_and_give_float32_batches(bag_di
 
 def test_train_only_the_distance_head_keeps_every_other_weight(bag_dir, cache_dir, tmp_path, monkeypatch):
     from difnav_policy.training.config import TrainConfig, TrainConfigError
-    from difnav_policy.training.train import parse_args
+    from difnav_policy.cli.train import parse_args
 
     base = train(small_config(), [bag_dir], tmp_path / "base.pt", steps=2, batch_size=4,
                  cache_dir=cache_dir, progress=False)
@@ -442,7 +446,8 @@ def test_a_fixed_stop_is_left_out_of_the_training_step(bag_dir, cache_dir, tmp_p
 
 
 def test_fresh_modules_start_from_new_weights(bag_dir, cache_dir, tmp_path):
-    from difnav_policy.training.train import parse_args, warm_start
+    from difnav_policy.cli.train import parse_args
+    from difnav_policy.training.train import warm_start
 
     base = train(small_config(), [bag_dir], tmp_path / "base.pt", steps=2, batch_size=4,
                  cache_dir=cache_dir, progress=False)

@@ -12,7 +12,8 @@ from difnav_policy.checkpoint import load_checkpoint
 from difnav_policy.model import DifNavPolicy
 from difnav_policy.model.state_encoder import StateEncoder
 from difnav_policy.resources import package_share_file
-from difnav_policy.training.train import keep_freed_memory, load_config, load_optimizer_state, make_optimizer
+from difnav_policy.model.config import load_config
+from difnav_policy.training.train import keep_freed_memory, load_optimizer_state, make_optimizer
 
 torch.set_num_threads(1)
 

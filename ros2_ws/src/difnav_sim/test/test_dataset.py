@@ -4,8 +4,9 @@ import json
 import numpy as np
 import pytest
 
+from difnav_sim.cli.make_dataset import main as make_dataset_main
 from difnav_sim.tasks import dataset as ds
-from difnav_sim.tasks.episode import load_r2r, tokenize
+from difnav_sim.tasks.episode import load_r2r, split_path, tokenize
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +40,7 @@ def test_episodes_load_back_and_are_valid(tiny):
     from difnav_sim.navigation.navigability import NavigableFloor
     from difnav_sim.scenes.scene import load_scene
 
-    splits = {s: load_r2r(ds.split_path(out, s)) for s in ds.SPLITS}
+    splits = {s: load_r2r(split_path(out, s)) for s in ds.SPLITS}
     seen_train = {e.scene_id for e in splits["train"]}
     assert {e.scene_id for e in splits["val_seen"]} == seen_train
     assert not seen_train & {e.scene_id for e in splits["val_unseen"]}
@@ -73,7 +74,7 @@ def test_episodes_load_back_and_are_valid(tiny):
 
 def test_stairs_scene_has_routes_between_floors(tiny):
     out, _ = tiny
-    train = load_r2r(ds.split_path(out, "train"))
+    train = load_r2r(split_path(out, "train"))
     stairs = [e for e in train if e.scene_category == "stairs"]
     assert any(abs(e.goal_position[2] - e.start_position[2]) > 1.0 for e in stairs)
     climbing = [e for e in stairs if abs(e.goal_position[2] - e.start_position[2]) > 1.0]
@@ -82,7 +83,7 @@ def test_stairs_scene_has_routes_between_floors(tiny):
 
 def test_real_r2r_layout_in_file(tiny):
     out, _ = tiny
-    with gzip.open(ds.split_path(out, "val_unseen"), "rt") as f:
+    with gzip.open(split_path(out, "val_unseen"), "rt") as f:
         raw = json.load(f)
     episode = raw["episodes"][0]
     assert set(episode) >= {"episode_id", "trajectory_id", "scene_id", "start_position", "start_rotation",
@@ -103,14 +104,14 @@ def test_bad_arguments(tmp_path):
 
 def test_cli_is_deterministic_per_seed(tiny, tmp_path, capsys):
     out, _ = tiny
-    assert ds.main(["--out", str(tmp_path), "--categories", "open_area", "--scenes-per-category", "1",
-                    "--episodes-per-scene", "2", "--seed", "5", "--min-distance", "3", "--max-distance", "14",
-                    "--no-progress"]) == 0
+    assert make_dataset_main(["--out", str(tmp_path), "--categories", "open_area", "--scenes-per-category",
+                              "1", "--episodes-per-scene", "2", "--seed", "5", "--min-distance", "3",
+                              "--max-distance", "14", "--no-progress"]) == 0
     assert "val_unseen" in capsys.readouterr().out
     assert ds.load_manifest(tmp_path)["splits"]["train"]["episodes"] == 6
     # the same seed gives the same scenes, routes and instructions as the open_area part of `tiny`
-    a = [e for e in load_r2r(ds.split_path(out, "train")) if e.scene_category == "open_area"]
-    b = load_r2r(ds.split_path(tmp_path, "train")).episodes
+    a = [e for e in load_r2r(split_path(out, "train")) if e.scene_category == "open_area"]
+    b = load_r2r(split_path(tmp_path, "train")).episodes
     assert [e.instruction for e in a] == [e.instruction for e in b]
     assert all(np.array_equal(x.reference_path, y.reference_path) for x, y in zip(a, b))
 
@@ -132,7 +133,7 @@ def test_default_dataset_is_generated_once(tmp_path, monkeypatch):
 
 
 def _by_id(dataset_dir, split):
-    return {e.episode_id: e for e in load_r2r(ds.split_path(dataset_dir, split))}
+    return {e.episode_id: e for e in load_r2r(split_path(dataset_dir, split))}
 
 
 def test_extra_training_data_leaves_the_standard_splits_unchanged(tiny, tmp_path):
@@ -164,7 +165,7 @@ def test_shared_start_routes_differ_only_by_goal(tmp_path):
     ds.make_dataset(tmp_path, categories=["open_area"], scenes_per_category=1, episodes_per_scene=1,
                     seed=5, min_distance=3.0, max_distance=14.0, progress=False,
                     extra_train_routes_per_scene=6, goals_per_start=3)
-    added = [e for e in load_r2r(ds.split_path(tmp_path, "train")) if int(e.trajectory_id) >= 1]
+    added = [e for e in load_r2r(split_path(tmp_path, "train")) if int(e.trajectory_id) >= 1]
     groups: dict[tuple, set] = {}
     for e in added:
         pose = (tuple(np.round(e.start_position, 6)), round(e.start_yaw, 9))

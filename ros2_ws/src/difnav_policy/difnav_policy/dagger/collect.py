@@ -27,7 +27,7 @@ def collect(dataset: Path, split: str, episode_ids, bag_dir: Path, alpha: float,
     if checkpoint is None and alpha != 1.0:
         raise ValueError("without a checkpoint only expert demonstrations (alpha 1) can be recorded")
     if observation is None:
-        from difnav_policy.training.train import load_config
+        from difnav_policy.model.config import load_config
 
         observation = checkpoint_observation(checkpoint) if checkpoint else \
             config_observation(load_config("cpu"))

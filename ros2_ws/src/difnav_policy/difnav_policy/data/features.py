@@ -337,32 +337,3 @@ def precompute(policy, bag_dirs: Sequence[str | os.PathLike], cache_dir: str | o
         if record.decisions:
             cache.compute_and_store(bag, record)
     return before, cache.misses
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """`python -m difnav_policy.data.features --config C BAG_DIR...`: precompute frozen features."""
-    import argparse
-
-    from ..model.policy import DifNavPolicy
-    from ..training.train import load_config
-
-    parser = argparse.ArgumentParser(prog="python -m difnav_policy.data.features", description=main.__doc__)
-    parser.add_argument("bags", nargs="+", help="bag directories (searched recursively)")
-    parser.add_argument("--config", default="cpu", help="cpu | paper | path.json: the encoder settings")
-    parser.add_argument("--cache-dir", default=None, help="default $DIFNAV_FEATURE_CACHE, else ~/.cache/difnav/features")
-    parser.add_argument("--num-threads", type=int, default=1, help="torch CPU threads")
-    parser.add_argument("--no-progress", action="store_true")
-    args = parser.parse_args(argv)
-    torch.set_num_threads(args.num_threads)
-    try:
-        policy = DifNavPolicy(load_config(args.config))
-    except ValueError as error:
-        parser.exit(2, f"features: error: {error}\n")
-    policy.optimize_for_inference()  # the traced EfficientNet: same features, faster
-    before, computed = precompute(policy, args.bags, args.cache_dir, progress=not args.no_progress)
-    print(f"{before} bags were cached, {computed} computed now")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

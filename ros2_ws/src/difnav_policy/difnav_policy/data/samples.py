@@ -11,11 +11,16 @@ History: the past decision points of the episode (every earlier decision, labell
 agent saw them all), selected with the policy's HistoryBuffer (form, length, stride) and
 described with history_geometry; the path distance of a point is the length of the polyline
 through the decision poses up to it.
+
+Decision kinds (decision_kinds): "first", "turn" or "straight", by what tells the way at a
+sample; hard_decision_weight draws the first two more often, and held-out validation reports
+the waypoint error per kind.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -114,3 +119,27 @@ def build_samples(records: Sequence[EpisodeRecord], config=None, *, spacing: flo
     for i, record in enumerate(records):
         out.extend(samples_from_record(record, i, spacing=spacing, **history))
     return out
+
+
+DECISION_KINDS = ("first", "turn", "straight")
+TURN_DEG = 30.0  # a turn: the expert's waypoint leaves the direction of travel by more than this
+
+
+def angle_error(angle):
+    """|angle| wrapped to [0, pi] (radians, elementwise)."""
+    return np.abs(np.remainder(angle + math.pi, 2 * math.pi) - math.pi)
+
+
+def decision_kinds(batch) -> np.ndarray:
+    """Per sample of a policy batch (its "action", "history_mask" and "history_geometry"):
+    "first" (no history: only the instruction and the panorama tell the way), "turn" (the expert
+    leaves the direction of travel, away from the newest past point, by more than TURN_DEG) or
+    "straight" (the history alone predicts the waypoint well)."""
+    expert = batch["action"][:, 0].numpy()
+    has_past = batch["history_mask"][:, 0].numpy().astype(bool) if batch["history_mask"].shape[1] else \
+        np.zeros(len(expert), dtype=bool)
+    geometry = batch["history_geometry"][:, 0].numpy() if batch["history_geometry"].shape[1] else \
+        np.zeros((len(expert), 5), dtype=np.float32)
+    travel = np.arctan2(-geometry[:, 1], -geometry[:, 2])  # geometry 1, 2: sin, cos of its bearing
+    turn = angle_error(np.arctan2(expert[:, 1], expert[:, 0]) - travel) > math.radians(TURN_DEG)
+    return np.where(~has_past, "first", np.where(turn, "turn", "straight"))

@@ -121,34 +121,3 @@ def plot_run(run, scene, out_png: Path) -> None:
                  samples=samples,
                  title=f"episode {run.episode_id} ({verdict}, SPL {run.result.get('spl', 0):.2f})\n"
                        f"{run.instruction[:110]}")
-
-
-def main(argv=None) -> int:
-    """`python -m difnav_policy.evaluation.report LABEL=DIR ...`: the comparison table of
-    evaluation output folders (each holding the summary.json that evaluate and in_process write)."""
-    import argparse
-
-    parser = argparse.ArgumentParser(prog="python -m difnav_policy.evaluation.report", description=main.__doc__)
-    parser.add_argument("runs", nargs="+", metavar="LABEL=DIR")
-    parser.add_argument("--out", type=Path, default=None, help="also write the table to this markdown file")
-    args = parser.parse_args(argv)
-    summaries = {}
-    for spec in args.runs:
-        label, sep, folder = spec.partition("=")
-        if not sep or not label or not folder:
-            parser.exit(2, f"report: error: {spec!r} is not LABEL=DIR\n")
-        path = Path(folder) / "summary.json"
-        try:
-            summaries[label] = json.loads(path.read_text())["summary"]
-        except (OSError, ValueError, KeyError) as error:
-            parser.exit(2, f"report: error: {path}: no evaluation summary ({error})\n")
-    table = comparison_table(summaries)
-    print(table)
-    if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(table + "\n")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

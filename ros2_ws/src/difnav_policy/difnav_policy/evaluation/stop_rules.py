@@ -335,8 +335,7 @@ def main(argv=None) -> int:
         table += "\nOwn rule's first firing, episodes: " + ", ".join(
             f"{k.replace('_', ' ')} {v}" for k, v in first_firing(episodes, StopRule("own", 0.5)).items()) + "."
     if args.dataset is not None:
-        from difnav_sim.tasks.dataset import split_path
-        from difnav_sim.tasks.episode import load_r2r
+        from difnav_sim.tasks.episode import load_r2r, split_path
         from difnav_sim.tasks.landmarks import episode_landmark_kinds
 
         kinds = episode_landmark_kinds(load_r2r(split_path(args.dataset, args.split)))

@@ -35,7 +35,7 @@ from ..checkpoint import load_checkpoint
 from ..data.features import PackedSamples, encoder_config_hash
 from ..data.landmarks import attach_landmarks
 from ..history import GOAL_SCALE_M
-from ..training.train import TrainingData, load_training_data
+from ..data.training_data import TrainingData, load_training_data
 
 log = logging.getLogger(__name__)
 

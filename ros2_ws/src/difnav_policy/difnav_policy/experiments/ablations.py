@@ -39,7 +39,7 @@ from difnav_policy.graph.params import config_observation
 from difnav_policy.model.config import DifNavConfig
 from difnav_policy.resources import package_share_file
 from difnav_policy.training.config import TrainConfig, add_train_arguments, train_config_from_args
-from difnav_policy.training.train import load_config
+from difnav_policy.model.config import load_config
 
 # The paper's results (R2R-CE val_seen). Its tables head the SPL column "SRL"; the text defines
 # SPL. Tables: history = "Comparison of different representation for history modeling"

@@ -37,7 +37,7 @@ from difnav_policy.evaluation import report
 from difnav_policy.evaluation.evaluate import evaluate
 from difnav_policy.graph.params import config_observation
 from difnav_policy.training.config import TrainConfig, add_train_arguments, train_config_from_args
-from difnav_policy.training.train import load_config
+from difnav_policy.model.config import load_config
 
 
 @dataclass(frozen=True)

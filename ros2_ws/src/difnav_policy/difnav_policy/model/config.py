@@ -1,10 +1,14 @@
-"""Configuration of the DifNav policy: one dataclass, two presets, dict round trip."""
+"""Configuration of the DifNav policy: one dataclass, two presets, dict round trip, and
+load_config (a preset name or a JSON file)."""
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import os
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 RGB_ENCODERS = ("efficientnet_lite0", "clip")
@@ -381,3 +385,15 @@ class DifNavConfig:
         if unknown:
             raise ValueError(f"unknown DifNavConfig keys: {unknown}")
         return cls(**data)
+
+
+def load_config(spec: "str | os.PathLike | DifNavConfig") -> DifNavConfig:
+    """A preset name ('cpu', 'paper'), a JSON file of DifNavConfig fields, or a config."""
+    if isinstance(spec, DifNavConfig):
+        return spec
+    if str(spec) in ("cpu", "paper"):
+        return DifNavConfig.preset(str(spec))
+    path = Path(spec)
+    if not path.is_file():
+        raise ValueError(f"--config {spec!r}: neither a preset ('cpu', 'paper') nor a JSON file")
+    return DifNavConfig.from_dict(json.loads(path.read_text()))

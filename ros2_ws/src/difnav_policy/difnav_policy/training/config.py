@@ -62,7 +62,7 @@ class TrainConfig:
             offsets as recorded.
         hard_decision_weight: How much more often a "hard" decision is drawn than the others:
             the first decision of an episode and turns (the expert's waypoint leaves the direction
-            of travel by more than 30 deg; training.validation.decision_kinds). They are about
+            of travel by more than 30 deg; data.samples.decision_kinds). They are about
             12 % of the samples, and there the instruction, not the history, tells the way.
             > 0; default 1.0: uniform sampling (each epoch a permutation); otherwise samples
             are drawn with replacement by weight, an "epoch" still being len(samples) samples.

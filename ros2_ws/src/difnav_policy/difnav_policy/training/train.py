@@ -1,4 +1,5 @@
-"""Train the DifNav policy from episode bags: `ros2 run difnav_policy train --bags DIR --out CKPT.pt`.
+"""Train the DifNav policy from episode bags (the command line, `ros2 run difnav_policy train
+--bags DIR --out CKPT.pt`, is cli/train.py).
 
 Pipeline: episode bags (mcap or sqlite3) -> records -> labelled samples -> frozen features, cached
 on disk per bag -> AdamW (the fused kernel) with a cosine schedule and warmup, an EMA of the
@@ -12,12 +13,11 @@ TrainConfig (training.config), whose flags the `dagger` and `ablations` commands
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import os
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
 
@@ -26,14 +26,12 @@ import torch
 from torch import nn
 
 from ..checkpoint import load_checkpoint, save_checkpoint
-from ..data.bags import list_episode_bags, read_episode_bag
-from ..data.features import EpisodeFeatures, FeatureCache, PackedSamples, PolicySampleDataset
-from ..data.landmarks import attach_landmarks, attach_stated_goals
-from ..data.records import EpisodeRecord
-from ..data.samples import TrainingSample, build_samples
-from ..model.config import DifNavConfig
+from ..data.features import PackedSamples
+from ..data.samples import decision_kinds
+from ..data.training_data import load_training_data, reads_landmarks, reads_stated_goal
+from ..model.config import DifNavConfig, load_config
 from ..model.policy import DifNavPolicy
-from .config import TRAINABLE_MODULES, TrainConfig, add_train_arguments, train_config_from_args
+from .config import TrainConfig
 
 log = logging.getLogger(__name__)
 
@@ -87,85 +85,7 @@ def load_optimizer_state(optimizer: torch.optim.Optimizer, state: dict) -> None:
 
 
 # ----------------------------------------------------------------------------------------------
-# Data
-
-
-@dataclass
-class TrainingData:
-    bags: list[Path]
-    records: list[EpisodeRecord]
-    features: list[EpisodeFeatures]
-    samples: list[TrainingSample]
-    dataset: PolicySampleDataset
-
-
-def load_training_data(policy: DifNavPolicy, bag_dirs: Sequence[str | os.PathLike],
-                       cache_dir: str | os.PathLike | None = None,
-                       spacing: float | None = None,
-                       feature_dtype: torch.dtype = torch.float32,
-                       depth_cnn: nn.Module | None = None,
-                       scene_dirs: Sequence[str | os.PathLike] = ()) -> TrainingData:
-    """Read every complete episode bag under bag_dirs, build samples and their frozen features
-    (from the cache when present), held in feature_dtype (TrainConfig.feature_dtype). Episodes
-    without a labelled decision are left out. depth_cnn: a frozen depth CNN that encodes each
-    episode's depth views as it is read (EpisodeFeatures.encode_depth). scene_dirs: the
-    datasets the bags were recorded in, for the goal landmark's targets, which only a
-    landmark-pointer goal head's loss reads (data.landmarks; without them the samples have none),
-    and for the point the instruction names, which the stated-goal control reads."""
-    cfg = policy.config
-    cache = FeatureCache(policy, cache_dir)
-    bags, records, features, samples = [], [], [], []
-    for bag in list_episode_bags(bag_dirs):
-        feats = cache.load(bag)
-        record = read_episode_bag(bag, images=feats is None)
-        if not record.decisions:
-            log.warning("bag %s has no decisions; skipped", bag)
-            continue
-        index = len(records)
-        episode_samples = [replace(s, episode=index)
-                           for s in build_samples([record], cfg, spacing=spacing)]
-        if not episode_samples:
-            log.warning("bag %s has no decision with a valid expert label; skipped", bag)
-            continue
-        if feats is None:
-            feats = cache.compute_and_store(bag, record)
-        cache.check(bag, feats, record)
-        if depth_cnn is not None:
-            feats.encode_depth(depth_cnn)
-        feats.to(feature_dtype)
-        for d in record.decisions:  # the features replace the images from here on
-            d.rgb = d.depth = None
-        samples.extend(episode_samples)
-        bags.append(bag)
-        records.append(record)
-        features.append(feats)
-    if not samples:
-        raise ValueError(f"no training samples in {list(map(str, bag_dirs))}: no complete episode "
-                         "bag with a labelled decision")
-    log.info("%d samples from %d bags (feature cache %s: %d hits, %d computed)", len(samples),
-             len(bags), cache.cache_dir, cache.hits, cache.misses)
-    if scene_dirs and reads_landmarks(policy):
-        attach_landmarks(records, scene_dirs)
-    if reads_stated_goal(policy):
-        attach_stated_goals(records, scene_dirs)
-    dataset = PolicySampleDataset(records, features, samples, cfg.effective_history_len)
-    return TrainingData(bags, records, features, samples, dataset)
-
-
-# ----------------------------------------------------------------------------------------------
 # Training
-
-
-def reads_landmarks(policy: DifNavPolicy) -> bool:
-    """Whether the policy needs the goal landmark's rows (TrainConfig.scene_dirs): a landmark
-    pointer's targets, or the perfect-detector control's input."""
-    return (getattr(policy.goal_head, "target_key", None) == "landmark"
-            or policy.config.privileged_goal_point == "landmark_in_sight")  # implies privileged_goal
-
-
-def reads_stated_goal(policy: DifNavPolicy) -> bool:
-    """Whether the policy's state reads the point the instruction names (TrainConfig.scene_dirs)."""
-    return policy.config.privileged_goal_point == "stated"  # implies privileged_goal (DifNavConfig.validate)
 
 
 def trains_distance(policy: DifNavPolicy) -> bool:
@@ -185,18 +105,6 @@ class _LossModule(nn.Module):
 
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         return self.policy.compute_loss(batch, distance=self.distance)
-
-
-def load_config(spec: str | os.PathLike | DifNavConfig) -> DifNavConfig:
-    """A preset name ('cpu', 'paper'), a JSON file of DifNavConfig fields, or a config."""
-    if isinstance(spec, DifNavConfig):
-        return spec
-    if str(spec) in ("cpu", "paper"):
-        return DifNavConfig.preset(str(spec))
-    path = Path(spec)
-    if not path.is_file():
-        raise ValueError(f"--config {spec!r}: neither a preset ('cpu', 'paper') nor a JSON file")
-    return DifNavConfig.from_dict(json.loads(path.read_text()))
 
 
 def _distributed() -> tuple[int, int, int]:
@@ -410,8 +318,6 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
     if settings.hard_decision_weight != 1.0:
         if packed is None:
             raise ValueError("hard_decision_weight needs the packed batches (one process, num_workers 0)")
-        from .validation import decision_kinds
-
         hard = torch.from_numpy(decision_kinds(packed.rest) != "straight")
         hard_weights = torch.where(hard, float(settings.hard_decision_weight), 1.0).double()
         log.info("hard decisions (first, turns): %d of %d samples, drawn x%g", int(hard.sum()),
@@ -569,51 +475,3 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
     if world > 1:
         torch.distributed.barrier()
     return out
-
-
-def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
-    """The run's inputs and outputs here; the training settings are TrainConfig's flags
-    (training.config.add_train_arguments), with TrainConfig's defaults and --epochs | --steps
-    required."""
-    p = argparse.ArgumentParser(prog="train", description=__doc__.split("\n\n")[0])
-    p.add_argument("--bags", nargs="+", required=True, help="bag directories (searched recursively)")
-    p.add_argument("--out", required=True, help="checkpoint to write (.pt)")
-    p.add_argument("--config", default=None, help="cpu | paper | path.json (default cpu)")
-    p.add_argument("--init", default=None, help="checkpoint to fine-tune (keeps its action stats)")
-    p.add_argument("--set", nargs="+", default=[], metavar="FIELD=VALUE",
-                   help="with --init: change these config fields of the init checkpoint and keep "
-                        "every weight that still fits (e.g. episode_progress=false)")
-    p.add_argument("--fresh", nargs="+", default=[], metavar="MODULE", choices=TRAINABLE_MODULES,
-                   help="with --init: these modules start from random weights (e.g. action_head, "
-                        "to train a new head on the checkpoint's state encoder)")
-    p.add_argument("--resume", action="store_true", help="continue from --out")
-    p.add_argument("--val-bags", nargs="+", default=None,
-                   help="held-out bag directories (e.g. val_seen expert demonstrations) measured "
-                        "during training; learning curves in <out stem>.curves.png")
-    add_train_arguments(p, TrainConfig())
-    args = p.parse_args(argv)
-    try:
-        args.train_config = train_config_from_args(args)
-        args.init_changes = parse_config_changes(args.set)
-    except ValueError as error:
-        p.error(str(error))
-    if args.init_changes and not args.init:
-        p.error("--set changes the --init checkpoint's config: give --init")
-    if args.fresh and not args.init:
-        p.error("--fresh re-initialises modules of the --init checkpoint: give --init")
-    return args
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    args = parse_args(argv)
-    if args.config is not None and (args.init or (args.resume and Path(args.out).exists())):
-        log.warning("--config is ignored with --init/--resume: the checkpoint's config is used")
-    train(args.config, args.bags, args.out, args.train_config, init=args.init,
-          init_changes=args.init_changes, init_fresh=tuple(args.fresh), resume=args.resume,
-          val_bags=args.val_bags)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

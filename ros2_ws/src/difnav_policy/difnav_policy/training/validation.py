@@ -14,7 +14,7 @@ learning-curve picture.
 Language grounding: measure(policy, shuffle_instructions=True) gives each sample another
 sample's instruction. A policy that follows the instruction gets worse; one whose waypoints do
 not change has learnt the route from the panorama and the history alone (`python -m
-difnav_policy.training.validation --checkpoint C --bags DIR` prints both side by side).
+difnav_policy.cli.validation --checkpoint C --bags DIR` prints both side by side).
 """
 
 from __future__ import annotations
@@ -26,29 +26,8 @@ import numpy as np
 import torch
 
 from ..data.features import PackedSamples
+from ..data.samples import DECISION_KINDS, angle_error, decision_kinds
 from ..history import GOAL_SCALE_M
-
-
-DECISION_KINDS = ("first", "turn", "straight")
-TURN_DEG = 30.0  # a turn: the expert's waypoint leaves the direction of travel by more than this
-
-
-def _wrap(angle):
-    return np.abs(np.remainder(angle + math.pi, 2 * math.pi) - math.pi)
-
-
-def decision_kinds(batch: dict[str, torch.Tensor]) -> np.ndarray:
-    """Per sample "first" (no history: only the instruction and the panorama tell the way),
-    "turn" (the expert leaves the direction of travel, away from the newest past point, by more
-    than TURN_DEG) or "straight" (the history alone predicts the waypoint well)."""
-    expert = batch["action"][:, 0].numpy()
-    has_past = batch["history_mask"][:, 0].numpy().astype(bool) if batch["history_mask"].shape[1] else \
-        np.zeros(len(expert), dtype=bool)
-    geometry = batch["history_geometry"][:, 0].numpy() if batch["history_geometry"].shape[1] else \
-        np.zeros((len(expert), 5), dtype=np.float32)
-    travel = np.arctan2(-geometry[:, 1], -geometry[:, 2])  # geometry 1, 2: sin, cos of its bearing
-    turn = _wrap(np.arctan2(expert[:, 1], expert[:, 0]) - travel) > math.radians(TURN_DEG)
-    return np.where(~has_past, "first", np.where(turn, "turn", "straight"))
 
 
 def shuffled_instructions(batch: dict[str, torch.Tensor], shift: int = 1) -> dict[str, torch.Tensor]:
@@ -88,7 +67,7 @@ class HeldOutValidation:
                 expert = batch["action"][:, 0].numpy()
                 moving = ~batch["stop"].numpy() & (np.linalg.norm(expert, axis=1) > 1e-3)
                 diff = np.arctan2(chosen[:, 1], chosen[:, 0]) - np.arctan2(expert[:, 1], expert[:, 0])
-                angles.extend(_wrap(diff)[moving].tolist())
+                angles.extend(angle_error(diff)[moving].tolist())
                 kinds.extend(decision_kinds(batch)[moving].tolist())
                 norm = policy.config.distance_norm_m
                 truth = np.clip(batch["distance"].numpy(), 0.0, norm)
@@ -177,33 +156,3 @@ def grounding_table(policy, packed: PackedSamples, max_samples: int = 4096, seed
         lines.append(f"| goal head distance MAE [m] | | {true['val_goal_distance_mae_m']:.2f} | "
                      f"{shuffled['val_goal_distance_mae_m']:.2f} |")
     return "\n".join(lines)
-
-
-def main(argv=None) -> int:
-    """`python -m difnav_policy.training.validation --checkpoint C --bags DIR...`: the grounding table."""
-    import argparse
-
-    from ..checkpoint import CheckpointError, load_checkpoint
-    from .train import load_training_data
-
-    parser = argparse.ArgumentParser(prog="python -m difnav_policy.training.validation", description=main.__doc__)
-    parser.add_argument("--checkpoint", required=True, type=Path)
-    parser.add_argument("--bags", nargs="+", required=True, help="held-out expert bag directories")
-    parser.add_argument("--max-samples", type=int, default=4096)
-    parser.add_argument("--num-threads", type=int, default=1)
-    parser.add_argument("--scene-dirs", nargs="+", default=(),
-                        help="the datasets the bags were recorded in, for a checkpoint that reads the scenes "
-                             "(a landmark pointer, the stated-goal control)")
-    args = parser.parse_args(argv)
-    torch.set_num_threads(args.num_threads)
-    try:
-        policy, _ = load_checkpoint(args.checkpoint)
-        data = load_training_data(policy, args.bags, scene_dirs=args.scene_dirs)
-    except (CheckpointError, OSError, ValueError) as error:
-        parser.exit(2, f"validation: error: {error}\n")
-    print(grounding_table(policy, PackedSamples(data.dataset), args.max_samples))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -12,7 +12,6 @@ trajectory_id.
 """
 from __future__ import annotations
 
-import argparse
 import fcntl
 import json
 import math
@@ -25,7 +24,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .episode import Episode, R2RDataset, Vocabulary, discrete_actions, save_r2r
+from .episode import Episode, R2RDataset, Vocabulary, discrete_actions, save_r2r, split_path
 from .instructions import InstructionGenerator
 
 GENERATOR_VERSION = "1"
@@ -495,11 +494,6 @@ def load_manifest(dataset_dir) -> dict:
         raise FileNotFoundError(f"{path}: no dataset manifest (not a generated dataset, or unfinished)") from None
 
 
-def split_path(dataset_dir, split: str) -> Path:
-    """<dataset_dir>/episodes/<split>/<split>.json.gz"""
-    return Path(dataset_dir) / "episodes" / split / f"{split}.json.gz"
-
-
 def default_dataset_dir() -> Path:
     """$DIFNAV_DATA_DIR, else ~/.cache/difnav."""
     env = os.environ.get("DIFNAV_DATA_DIR")
@@ -538,61 +532,11 @@ def _is_current(target: Path, expected: dict) -> bool:
     return manifest.get("version") == GENERATOR_VERSION and all(config.get(k) == v for k, v in expected.items())
 
 
-def _summary(manifest: dict) -> str:
+def manifest_summary(manifest: dict) -> str:
+    """The table of scenes, routes and episodes per split and category that make_dataset prints."""
     lines = [f"{'split':<11}{'category':<14}{'scenes':>7}{'routes':>8}{'episodes':>10}"]
     for split, info in manifest["splits"].items():
         for category, c in info["per_category"].items():
             lines.append(f"{split:<11}{category:<14}{len(c['scenes']):>7}{c['trajectories']:>8}{c['episodes']:>10}")
         lines.append(f"{split:<11}{'all':<14}{'':>7}{info['trajectories']:>8}{info['episodes']:>10}")
     return "\n".join(lines)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    from ..scenes.procedural import CATEGORIES
-
-    parser = argparse.ArgumentParser(prog="make_dataset", description=__doc__.split("\n")[0])
-    parser.add_argument("--out", type=Path, default=None,
-                        help="dataset directory (default: the default dataset under $DIFNAV_DATA_DIR or ~/.cache/difnav)")
-    parser.add_argument("--categories", nargs="+", default=list(CATEGORIES), choices=list(CATEGORIES))
-    parser.add_argument("--scenes-per-category", type=int, default=DEFAULT_CONFIG["scenes_per_category"],
-                        help="scenes for train and val_seen per category")
-    parser.add_argument("--unseen-scenes-per-category", type=int, default=None,
-                        help="new scenes for val_unseen per category (default: half, at least 1)")
-    parser.add_argument("--episodes-per-scene", type=int, default=DEFAULT_CONFIG["episodes_per_scene"],
-                        help="train routes per scene; each route gives --instructions-per-route episodes")
-    parser.add_argument("--val-episodes-per-scene", type=int, default=None,
-                        help="val_seen / val_unseen routes per scene (default: half of --episodes-per-scene)")
-    parser.add_argument("--instructions-per-route", type=int, default=3)
-    parser.add_argument("--extra-train-routes-per-scene", type=int, default=0,
-                        help="more train routes in every seen scene; val_seen and val_unseen stay the same")
-    parser.add_argument("--extra-train-scenes-per-category", type=int, default=0,
-                        help="train-only scenes per category; val_seen and val_unseen stay the same")
-    parser.add_argument("--goals-per-start", type=int, default=1,
-                        help="extra train routes in groups sharing a start pose, each to another goal")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--min-distance", type=float, default=DEFAULT_CONFIG["min_distance"])
-    parser.add_argument("--max-distance", type=float, default=DEFAULT_CONFIG["max_distance"])
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    args = parser.parse_args(argv)
-    if args.out is None:
-        out = ensure_default_dataset(progress=not args.no_progress)
-        manifest = load_manifest(out)
-    else:
-        out = args.out
-        try:
-            manifest = make_dataset(
-                out, args.categories, args.scenes_per_category, args.episodes_per_scene, args.seed,
-                args.min_distance, args.max_distance, args.unseen_scenes_per_category,
-                args.val_episodes_per_scene, args.instructions_per_route, progress=not args.no_progress,
-                extra_train_routes_per_scene=args.extra_train_routes_per_scene,
-                extra_train_scenes_per_category=args.extra_train_scenes_per_category,
-                goals_per_start=args.goals_per_start)
-        except (ValueError, RouteSamplingError) as error:
-            parser.exit(2, f"make_dataset: error: {error}\n")
-    print(f"dataset in {out}")
-    print(_summary(manifest))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -373,6 +373,11 @@ def default_scenes_dir(path: Path) -> Path | None:
     return candidate if candidate.is_dir() else None
 
 
+def split_path(dataset_dir, split: str) -> Path:
+    """<dataset_dir>/episodes/<split>/<split>.json.gz: a split's file in a dataset directory."""
+    return Path(dataset_dir) / "episodes" / split / f"{split}.json.gz"
+
+
 def load_r2r(path, scenes_dir=None, gt_path=None) -> R2RDataset:
     """Read an R2R-CE `{split}.json.gz` (and `{split}_gt.json.gz` beside it when present)."""
     path = Path(path)

@@ -181,8 +181,7 @@ def main(argv=None) -> int:
     instruction names lies from the goal, by kind of stop clause."""
     import argparse
 
-    from .dataset import split_path
-    from .episode import load_r2r
+    from .episode import load_r2r, split_path
 
     parser = argparse.ArgumentParser(prog="python -m difnav_sim.tasks.landmarks", description=main.__doc__)
     parser.add_argument("dataset")

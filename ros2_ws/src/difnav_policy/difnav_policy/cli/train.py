@@ -1,0 +1,59 @@
+"""`ros2 run difnav_policy train --bags DIR --out CKPT.pt`: the command line of training.train."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+from typing import Sequence
+
+from ..training.config import TRAINABLE_MODULES, TrainConfig, add_train_arguments, train_config_from_args
+from ..training.train import log, parse_config_changes, train
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    """The run's inputs and outputs here; the training settings are TrainConfig's flags
+    (training.config.add_train_arguments), with TrainConfig's defaults and --epochs | --steps
+    required."""
+    p = argparse.ArgumentParser(prog="train", description="Train the DifNav policy from episode bags.")
+    p.add_argument("--bags", nargs="+", required=True, help="bag directories (searched recursively)")
+    p.add_argument("--out", required=True, help="checkpoint to write (.pt)")
+    p.add_argument("--config", default=None, help="cpu | paper | path.json (default cpu)")
+    p.add_argument("--init", default=None, help="checkpoint to fine-tune (keeps its action stats)")
+    p.add_argument("--set", nargs="+", default=[], metavar="FIELD=VALUE",
+                   help="with --init: change these config fields of the init checkpoint and keep "
+                        "every weight that still fits (e.g. episode_progress=false)")
+    p.add_argument("--fresh", nargs="+", default=[], metavar="MODULE", choices=TRAINABLE_MODULES,
+                   help="with --init: these modules start from random weights (e.g. action_head, "
+                        "to train a new head on the checkpoint's state encoder)")
+    p.add_argument("--resume", action="store_true", help="continue from --out")
+    p.add_argument("--val-bags", nargs="+", default=None,
+                   help="held-out bag directories (e.g. val_seen expert demonstrations) measured "
+                        "during training; learning curves in <out stem>.curves.png")
+    add_train_arguments(p, TrainConfig())
+    args = p.parse_args(argv)
+    try:
+        args.train_config = train_config_from_args(args)
+        args.init_changes = parse_config_changes(args.set)
+    except ValueError as error:
+        p.error(str(error))
+    if args.init_changes and not args.init:
+        p.error("--set changes the --init checkpoint's config: give --init")
+    if args.fresh and not args.init:
+        p.error("--fresh re-initialises modules of the --init checkpoint: give --init")
+    return args
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    args = parse_args(argv)
+    if args.config is not None and (args.init or (args.resume and Path(args.out).exists())):
+        log.warning("--config is ignored with --init/--resume: the checkpoint's config is used")
+    train(args.config, args.bags, args.out, args.train_config, init=args.init,
+          init_changes=args.init_changes, init_fresh=tuple(args.fresh), resume=args.resume,
+          val_bags=args.val_bags)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,96 @@
+"""The training data of a policy: every labelled decision of the episode bags under some
+directories, with the frozen features of its panoramas and instruction (data.features' cache),
+as a PolicySampleDataset (`train`, held-out validation and the grounding table read it)."""
+
+from __future__ import annotations
+
+import logging
+import os
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Sequence
+
+import torch
+from torch import nn
+
+from .bags import list_episode_bags, read_episode_bag
+from .features import EpisodeFeatures, FeatureCache, PolicySampleDataset
+from .landmarks import attach_landmarks, attach_stated_goals
+from .records import EpisodeRecord
+from .samples import TrainingSample, build_samples
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class TrainingData:
+    bags: list[Path]
+    records: list[EpisodeRecord]
+    features: list[EpisodeFeatures]
+    samples: list[TrainingSample]
+    dataset: PolicySampleDataset
+
+
+def load_training_data(policy, bag_dirs: Sequence[str | os.PathLike],
+                       cache_dir: str | os.PathLike | None = None,
+                       spacing: float | None = None,
+                       feature_dtype: torch.dtype = torch.float32,
+                       depth_cnn: nn.Module | None = None,
+                       scene_dirs: Sequence[str | os.PathLike] = ()) -> TrainingData:
+    """Read every complete episode bag under bag_dirs, build samples and their frozen features
+    (from the cache when present), held in feature_dtype (TrainConfig.feature_dtype). Episodes
+    without a labelled decision are left out. depth_cnn: a frozen depth CNN that encodes each
+    episode's depth views as it is read (EpisodeFeatures.encode_depth). scene_dirs: the
+    datasets the bags were recorded in, for the goal landmark's targets, which only a
+    landmark-pointer goal head's loss reads (data.landmarks; without them the samples have none),
+    and for the point the instruction names, which the stated-goal control reads."""
+    cfg = policy.config
+    cache = FeatureCache(policy, cache_dir)
+    bags, records, features, samples = [], [], [], []
+    for bag in list_episode_bags(bag_dirs):
+        feats = cache.load(bag)
+        record = read_episode_bag(bag, images=feats is None)
+        if not record.decisions:
+            log.warning("bag %s has no decisions; skipped", bag)
+            continue
+        index = len(records)
+        episode_samples = [replace(s, episode=index)
+                           for s in build_samples([record], cfg, spacing=spacing)]
+        if not episode_samples:
+            log.warning("bag %s has no decision with a valid expert label; skipped", bag)
+            continue
+        if feats is None:
+            feats = cache.compute_and_store(bag, record)
+        cache.check(bag, feats, record)
+        if depth_cnn is not None:
+            feats.encode_depth(depth_cnn)
+        feats.to(feature_dtype)
+        for d in record.decisions:  # the features replace the images from here on
+            d.rgb = d.depth = None
+        samples.extend(episode_samples)
+        bags.append(bag)
+        records.append(record)
+        features.append(feats)
+    if not samples:
+        raise ValueError(f"no training samples in {list(map(str, bag_dirs))}: no complete episode "
+                         "bag with a labelled decision")
+    log.info("%d samples from %d bags (feature cache %s: %d hits, %d computed)", len(samples),
+             len(bags), cache.cache_dir, cache.hits, cache.misses)
+    if scene_dirs and reads_landmarks(policy):
+        attach_landmarks(records, scene_dirs)
+    if reads_stated_goal(policy):
+        attach_stated_goals(records, scene_dirs)
+    dataset = PolicySampleDataset(records, features, samples, cfg.effective_history_len)
+    return TrainingData(bags, records, features, samples, dataset)
+
+
+def reads_landmarks(policy) -> bool:
+    """Whether the policy needs the goal landmark's rows (TrainConfig.scene_dirs): a landmark
+    pointer's targets, or the perfect-detector control's input."""
+    return (getattr(policy.goal_head, "target_key", None) == "landmark"
+            or policy.config.privileged_goal_point == "landmark_in_sight")  # implies privileged_goal
+
+
+def reads_stated_goal(policy) -> bool:
+    """Whether the policy's state reads the point the instruction names (TrainConfig.scene_dirs)."""
+    return policy.config.privileged_goal_point == "stated"  # implies privileged_goal (DifNavConfig.validate)
