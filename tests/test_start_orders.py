@@ -148,10 +148,15 @@ def test_a_navigator_restarted_mid_episode(processes, ros_node, tiny_dataset, ti
 def test_a_dagger_expert_that_starts_after_the_episode_began(processes, ros_node, tiny_dataset,
                                                              tiny_checkpoint, tmp_path):
     """instruct waits for the navigator itself, not for whichever /instruction reader it
-    discovers first (dagger_expert reads it too)."""
+    discovers first (dagger_expert reads it too). As in DAgger, the instruction is the episode's
+    own: another one would get a free episode, which has no goal and so no expert labels."""
+    from difnav_msgs.msg import EpisodeInfo
     from difnav_policy.data.bags import list_episode_bags, read_episode_bag
+    from difnav_sim.nodes.qos import EPISODE_QOS
 
     results = listen_for_results(ros_node)
+    episodes = []
+    ros_node.create_subscription(EpisodeInfo, "episode", episodes.append, EPISODE_QOS)
     bag_dir = tmp_path / "bags"
     logs = logs_of(processes, "simulator", "navigator", "dagger_expert", "instruct")
     simulator(processes, "simulator", tiny_dataset)
@@ -166,7 +171,8 @@ def test_a_dagger_expert_that_starts_after_the_episode_began(processes, ros_node
     assert spin_until(ros_node, lambda: "bags ->" in processes.log("dagger_expert")
                       and bag_dir.is_dir()
                       and any(p.name.endswith(".partial") for p in bag_dir.iterdir()), 120), logs()
-    instruct = processes.ros2_run("instruct", "difnav_policy", "instruct", "walk to the kitchen")
+    assert spin_until(ros_node, lambda: bool(episodes), 30), logs()
+    instruct = processes.ros2_run("instruct", "difnav_policy", "instruct", episodes[-1].instruction)
     assert_episode_ends(ros_node, results, logs)
     assert instruct.wait(30) == 0, logs()
     assert spin_until(ros_node, lambda: len(list_episode_bags(bag_dir)) >= 1, 30), logs()

@@ -21,3 +21,4 @@ simulator:
     frame_id: odom          # frame of odometry and accepted goals
     auto_start: true        # start the first episode without a /start_episode call
     auto_advance: false     # start the next episode when one ends
+    free_episodes: true     # an instruction other than the episode's own (a user's) gets a free episode: no goal, not scored

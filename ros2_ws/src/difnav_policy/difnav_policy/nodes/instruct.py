@@ -4,6 +4,11 @@ Waits for the navigator's subscription (by node name, --node; other readers such
 dagger_expert may be discovered first and must not satisfy the wait), publishes once, and exits
 when every subscriber has acknowledged it (reliable QoS), or after a timeout with a message and a
 non-zero exit status.
+
+When a simulator node runs (--simulator), it reads the instruction too: an instruction that is
+not its episode's own gets a free episode (no goal, not scored). So instruct also waits, briefly,
+for the simulator's subscription; without it the simulator would score the path against its own
+episode's goal. On a robot (no simulator) this costs at most SIMULATOR_DISCOVERY_S.
 """
 
 import argparse
@@ -14,6 +19,11 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 from std_msgs.msg import String
+
+# After the navigator matched: how long to look for a simulator node (discovery of other
+# participants may lag by a moment), and how long to wait for its /instruction subscription.
+SIMULATOR_DISCOVERY_S = 0.5
+SIMULATOR_WAIT_S = 3.0
 
 INSTRUCTION_QOS = QoSProfile(
     depth=1,
@@ -33,7 +43,32 @@ def parse_args(argv):
                         help="seconds to wait for a subscriber and its acknowledgement (default 10)")
     parser.add_argument("--node", default="navigator",
                         help="wait until this node subscribes (default navigator; '' = any subscriber)")
+    parser.add_argument("--simulator", default="simulator",
+                        help="when a node of this name runs, wait (a few seconds at most) for its "
+                        "subscription too, so that it serves a free episode for the instruction "
+                        "(default simulator; '' = do not wait)")
     return parser.parse_args(argv)
+
+
+def wait_for_simulator(node, name: str, topic: str, subscribed) -> None:
+    """Until the simulator node `name` subscribes, if it runs (bounded; a note when it does not)."""
+    began = node.get_clock().now()
+
+    def elapsed() -> float:
+        return (node.get_clock().now() - began).nanoseconds / 1e9
+
+    def running() -> bool:
+        return any(n == name for n, _ in node.get_node_names_and_namespaces())
+
+    while not subscribed(name):
+        if not running() and elapsed() > SIMULATOR_DISCOVERY_S:
+            return  # no simulator: a robot
+        if elapsed() > SIMULATOR_DISCOVERY_S + SIMULATOR_WAIT_S:
+            print(f"instruct: the {name} node does not read {topic} "
+                  "(no episode started yet, or free_episodes false): it scores the path against "
+                  "its own episode's goal, not against this instruction", file=sys.stderr)
+            return
+        rclpy.spin_once(node, timeout_sec=0.05)
 
 
 def main(argv=None):
@@ -49,12 +84,14 @@ def main(argv=None):
         publisher = node.create_publisher(String, "instruction", INSTRUCTION_QOS)
         topic = publisher.topic_name
         deadline = node.get_clock().now() + Duration(seconds=args.timeout)
+
+        def subscribed(name: str) -> bool:
+            return any(info.node_name == name for info in node.get_subscriptions_info_by_topic(topic))
+
         def matched() -> bool:
             if publisher.get_subscription_count() == 0:
                 return False
-            if not args.node:
-                return True
-            return any(info.node_name == args.node for info in node.get_subscriptions_info_by_topic(topic))
+            return not args.node or subscribed(args.node)
 
         while not matched():
             if node.get_clock().now() > deadline:
@@ -64,6 +101,8 @@ def main(argv=None):
                       file=sys.stderr)
                 return 1
             rclpy.spin_once(node, timeout_sec=0.05)
+        if args.simulator and args.simulator != args.node:
+            wait_for_simulator(node, args.simulator, topic, subscribed)
         publisher.publish(String(data=args.text))
         remaining = (deadline - node.get_clock().now()).nanoseconds / 1e9
         if not publisher.wait_for_all_acked(Duration(seconds=max(remaining, 1.0))):

@@ -7,8 +7,25 @@ The agent walks to a goal's position and faces the way it walked; a goal at its 
 turns it in place to the goal's orientation (discrete TURN actions).
 /stop (stop=true) ends the episode; every episode end publishes an EpisodeResult. Serves
 /start_episode and /oracle_waypoint. The environment itself is difnav_sim.tasks.env.VLNCEEnv.
+
+Which instruction is scored. An episode of the dataset is scored (SR, SPL, NE...) against its
+goal for its own instruction: the one evaluate and dagger send on /instruction right after
+/start_episode, and the start of each episode says so in the log. Any other instruction on
+/instruction (a user's, e.g. `instruct "TEXT"`) starts a free episode instead (parameter
+free_episodes): same scene, from where the agent stands (an episode that took no decision yet
+is replaced before its first step, from its start pose), no goal and nothing scored; its end
+logs the path length, decisions, collisions and where the agent stopped. For a free episode:
+  /episode        episode_id "free-<n>", the user's instruction, goal NaN, success_radius 0,
+                  geodesic_distance NaN, empty reference_path, split and trajectory_id empty;
+  /episode_result the same id, success and oracle_success false, navigation_error, spl, ndtw
+                  and sdtw NaN; trajectory_length, collisions, steps and trajectory as usual;
+  /oracle_waypoint answers success false (no goal).
+The /instruction subscription is made with the first episode (before it there is nothing to
+compare an instruction with), so that a driver waiting for a reader of /instruction
+(graph.runner) still waits for the agent, not for the simulator.
 """
 
+import math
 import sys
 
 import rclpy
@@ -19,7 +36,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image
-from std_msgs.msg import Header
+from std_msgs.msg import Header, String
 
 from difnav_msgs.msg import EpisodeInfo, EpisodeResult, Panorama, StopDecision
 from difnav_msgs.srv import OracleWaypoint, StartEpisode
@@ -28,13 +45,27 @@ from difnav_sim.nodes.qos import COMMAND_QOS, EPISODE_QOS, ODOM_QOS, PANORAMA_QO
 from difnav_sim.nodes.signals import StopSignals
 from difnav_sim.observation import DEFAULT_SPEC, ObservationSpec
 from difnav_sim.tasks.env import DEFAULT_MAX_STEPS as MAX_DECISIONS
-from difnav_sim.tasks.env import EpisodeNotFoundError, InvalidGoalError, VLNCEEnv
+from difnav_sim.tasks.env import (FREE_EPISODE_PREFIX, EpisodeNotFoundError, InvalidGoalError,
+                                  NoGoalError, VLNCEEnv)
 
 RESULT_ACK_TIMEOUT_S = 2.0  # longest wait at shutdown for readers to acknowledge the last result
 
 
 def describe(text):
     return ParameterDescriptor(description=text)
+
+
+def same_instruction(a: str, b: str) -> bool:
+    """Equal up to case and whitespace (the navigator's tokenizer ignores both)."""
+    return " ".join(a.split()).casefold() == " ".join(b.split()).casefold()
+
+
+def xyz(p) -> str:
+    return "(" + ", ".join(f"{float(v):.2f}" for v in p) + ")"
+
+
+def plural(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
 
 
 class SimulatorNode(Node):
@@ -74,7 +105,13 @@ class SimulatorNode(Node):
         self.declare_parameter("auto_start", True, describe(
             "start the first episode as soon as something subscribes to the panoramas"))
         self.declare_parameter("auto_advance", False, describe(
-            "start the next episode of the split when one ends"))
+            "start the next episode of the split when one ends (stop or max_steps)"))
+        self.declare_parameter("free_episodes", True, describe(
+            "an instruction on /instruction that is not the running episode's own (a user's; "
+            "evaluate and dagger send the episode's) starts a free episode where the agent "
+            "stands: no goal, not scored; its end logs path length, decisions, collisions and the "
+            "stop position. false: /instruction is not read and the dataset episode is scored "
+            "whatever the navigator was told"))
 
         p = {name: self.get_parameter(name).value for name in (
             "dataset", "scenes_dir", "split", "scene", "up_axis", "scene_episodes", "width", "height",
@@ -113,6 +150,10 @@ class SimulatorNode(Node):
         self.create_service(StartEpisode, "start_episode", self.on_start_episode)
         self.create_service(OracleWaypoint, "oracle_waypoint", self.on_oracle)
         self.running = False
+        self.free_episodes = bool(self.get_parameter("free_episodes").value)
+        self.instruction_sub = None  # made with the first episode (see the module docstring)
+        self.free_count = 0
+        self.observation_stamp = None  # header stamp of the last published observation
         self.auto_start_timer = None
         if self.get_parameter("auto_start").value:
             # Lock-step: the first panorama is published once, so wait for its reader.
@@ -134,21 +175,97 @@ class SimulatorNode(Node):
         self.running = True
         info = self.episode_info()
         self.episode_pub.publish(info)
-        self.get_logger().info(f"episode {info.episode_id} in {info.scene_id}: "
-                               f"{info.instruction[:100]!r}")
+        if self.free_episodes:
+            others = "any other instruction on /instruction starts a free episode (no goal, not scored)"
+        else:
+            others = "other instructions are not read (free_episodes false): this goal scores the path"
+        self.get_logger().info(
+            f"episode {info.episode_id} in {info.scene_id}: SR and SPL score where the agent "
+            f"ends against its goal {xyz((info.goal.x, info.goal.y, info.goal.z))} (success radius "
+            f"{info.success_radius:.2f} m, {info.geodesic_distance:.2f} m from the start) for its "
+            f"own instruction {info.instruction[:100]!r}; {others}")
         self.publish_observation(observation)
+        if self.free_episodes and self.instruction_sub is None:
+            self.instruction_sub = self.create_subscription(
+                String, "instruction", self.on_instruction, COMMAND_QOS)
         return info
 
-    def finish(self, end_reason: str):
+    def finish(self, end_reason: str, stamp=None):
+        """End the running episode: publish its EpisodeResult (stamped `stamp`, default now) and
+        log it. With auto_advance, an episode that ended by itself (stop, max_steps) is followed
+        by the next one of the split."""
         metrics = self.env.end(end_reason) if not self.env.done else self.env.result(end_reason)
         self.running = False
-        self.result_pub.publish(self.result_message(metrics, end_reason))
-        self.get_logger().info(
-            f"episode {self.env.episode.episode_id} ended ({end_reason}): "
-            f"SR {metrics.success:.0f} SPL {metrics.spl:.2f} NE {metrics.navigation_error:.2f} m "
-            f"TL {metrics.trajectory_length:.2f} m collisions {metrics.collisions}")
-        if self.get_parameter("auto_advance").value and end_reason != "shutdown":
+        self.result_pub.publish(self.result_message(metrics, end_reason, stamp))
+        episode = self.env.episode
+        if self.env.free:
+            pose = self.env.pose
+            where = "stopped at" if end_reason == "stop" else "ended at"
+            why = (f"max_steps: {self.env.max_steps} decisions without a stop"
+                   if end_reason == "max_steps" else end_reason)
+            self.get_logger().info(
+                f"free episode {episode.episode_id} ended ({why}) for the instruction "
+                f"{episode.instruction[:100]!r}: {plural(metrics.steps, 'decision')}, path "
+                f"{metrics.trajectory_length:.2f} m, {plural(metrics.collisions, 'collision')}, "
+                f"{where} {xyz(pose[:3])} facing {math.degrees(pose[3]):.0f} deg; a free episode "
+                f"has no goal, so there is no success, SPL or navigation error")
+        else:
+            self.get_logger().info(
+                f"episode {episode.episode_id} ended ({end_reason}): "
+                f"SR {metrics.success:.0f} SPL {metrics.spl:.2f} NE {metrics.navigation_error:.2f} m "
+                f"TL {metrics.trajectory_length:.2f} m collisions {metrics.collisions}")
+        if self.get_parameter("auto_advance").value and end_reason in ("stop", "max_steps"):
             self.start("")
+
+    def on_instruction(self, msg: String):
+        """The running episode's own instruction: scored as it is. Any other: a free episode."""
+        text = msg.data.strip()
+        episode = self.env.episode
+        if not text or episode is None:
+            return
+        if self.running and not self.env.free and same_instruction(text, episode.instruction):
+            if self.env.steps == 0:
+                self.get_logger().info(f"instruction received: episode {episode.episode_id}'s own, "
+                                       "so it is scored against its goal")
+            else:
+                self.get_logger().info(f"episode {episode.episode_id}'s own instruction again "
+                                       f"after {plural(self.env.steps, 'decision')}: the episode "
+                                       "goes on, scored against its goal")
+            return
+        self.start_free(text)
+
+    def start_free(self, text: str):
+        """A free episode for the instruction text, where the agent stands (see the docstring)."""
+        episode = self.env.episode
+        log = self.get_logger()
+        republish = not self.running  # the agent's last panorama was decided on (stop) or is
+        # older than its pose (max_steps): the navigator needs a new one to act on
+        if self.running and not self.env.free and self.env.steps == 0:
+            # Nothing was done in this episode: it is replaced, not scored (no result).
+            self.env.end("new_episode")
+            self.running = False
+            log.info(f"instruction {text[:100]!r} is not the one episode {episode.episode_id} is "
+                     f"scored for ({episode.instruction[:60]!r}): episode {episode.episode_id} is "
+                     "not run, and not scored")
+        elif self.running:
+            if not self.env.free:
+                log.info(f"instruction {text[:100]!r} is not the one episode "
+                         f"{episode.episode_id} is scored for: it ends here")
+            # Stamped with the last observation, before the instruction: a navigator that took
+            # the instruction reads it as the end of the previous episode, not of this one.
+            self.finish("new_episode", stamp=self.observation_stamp)
+        else:
+            log.info(f"new instruction {text[:100]!r} after episode {episode.episode_id} ended")
+        self.free_count += 1
+        free = self.env.start_free(text, f"{FREE_EPISODE_PREFIX}{self.free_count}")
+        self.running = True
+        self.episode_pub.publish(self.episode_info())
+        log.info(f"free episode {free.episode_id} in {free.scene_id} for the instruction "
+                 f"{text[:100]!r}: from where the agent stands {xyz(free.start_position)}, no goal, "
+                 "nothing is scored; its end logs the path length, decisions, collisions and the "
+                 "stop position")
+        if republish:
+            self.publish_observation(self.env.observation())
 
     # ------------------------------------------------------------------------------ streams
     def header(self):
@@ -157,6 +274,7 @@ class SimulatorNode(Node):
     def publish_observation(self, observation):
         frame, pose = observation.frame, observation.pose
         header = self.header()
+        self.observation_stamp = header.stamp
         odom = Odometry(header=header, child_frame_id="base_link")
         messages.fill_pose(odom.pose.pose, pose)
         self.odom_pub.publish(odom)
@@ -216,6 +334,9 @@ class SimulatorNode(Node):
         radius = request.radius if request.radius > 0 else 0.5
         try:
             answer = self.env.oracle(pose, radius)
+        except NoGoalError as error:
+            response.success, response.message = False, f"no oracle in a free episode: {error}"
+            return response
         except ValueError as error:
             response.success, response.message = False, f"oracle failed: {error}"
             return response
@@ -233,7 +354,7 @@ class SimulatorNode(Node):
         info.trajectory_id = str(episode.trajectory_id)
         info.scene_id = str(episode.scene_id)
         info.scene_category = episode.scene_category or ""
-        info.split = self.env.split
+        info.split = "" if self.env.free else self.env.split
         info.instruction = episode.instruction
         messages.fill_pose(info.start, (*episode.start_position, episode.start_yaw))
         info.goal = messages.point(Point, episode.goal_position)
@@ -243,9 +364,11 @@ class SimulatorNode(Node):
         info.max_steps = int(self.env.max_steps)
         return info
 
-    def result_message(self, metrics, end_reason: str) -> EpisodeResult:
+    def result_message(self, metrics, end_reason: str, stamp=None) -> EpisodeResult:
         episode = self.env.episode
         msg = EpisodeResult(header=self.header())
+        if stamp is not None:
+            msg.header.stamp = stamp
         msg.episode_id = str(episode.episode_id)
         msg.scene_id = str(episode.scene_id)
         msg.scene_category = episode.scene_category or ""

@@ -5,6 +5,10 @@ The action space is DifNav's: one waypoint goal in the world frame per decision.
 toward it and walks at most max_step_length with sliding collisions (navigation.motion), then a
 new RGB-D panorama is rendered. An episode ends on stop(), after max_steps decisions
 ("max_steps"), or when another episode starts ("new_episode").
+
+start_free() begins a free episode instead: a user's own instruction in the current scene, from
+where the agent stands, with no goal. Its path, decisions and collisions are counted as in any
+episode, but nothing is scored: result() has success False and NaN for every goal measure.
 """
 from __future__ import annotations
 
@@ -18,7 +22,7 @@ import numpy as np
 
 from ..observation import DEFAULT_SPEC
 from .episode import Episode, R2RDataset, load_r2r
-from .metrics import EpisodeMetrics, compute_metrics
+from .metrics import EpisodeMetrics, compute_metrics, trajectory_length
 
 # Decisions per episode: DifNav's limit, as the simulator node's (VLN-CE's 500 counts low-level
 # 0.25 m actions, not waypoint decisions).
@@ -42,6 +46,14 @@ class InvalidGoalError(ValueError):
 
 class EpisodeNotRunningError(RuntimeError):
     """step/stop/oracle called with no episode running."""
+
+
+class NoGoalError(ValueError):
+    """A goal measure (oracle, distance to the goal) asked of a free episode, which has none."""
+
+
+# Episode ids of free episodes (start_free) begin with this; a dataset's ids never do.
+FREE_EPISODE_PREFIX = "free-"
 
 
 class Observation(NamedTuple):
@@ -103,6 +115,7 @@ class VLNCEEnv:
         self._scenes: OrderedDict[str, _SceneState] = OrderedDict()
         self._next = 0
         self._episode: Episode | None = None
+        self._free = False
         self._state: _SceneState | None = None
         self._done = True
         self._pose: tuple | None = None
@@ -185,6 +198,11 @@ class VLNCEEnv:
         return self._done
 
     @property
+    def free(self) -> bool:
+        """True while the episode is a free one (start_free): no goal, nothing scored."""
+        return self._free
+
+    @property
     def episode_ids(self) -> list[str]:
         return self.dataset.episode_ids
 
@@ -236,12 +254,18 @@ class VLNCEEnv:
         goal = state.floor.snap(episode.goal_position, max_distance=1.0)
         goal = episode.goal_position if goal is None else np.asarray(goal, dtype=np.float64)
         self._episode, self._state = episode, state
+        self._free = False
         self._goal = goal
         self._goal_field = GeodesicField(state.floor, goal)
         self._oracle = GeodesicOracle(state.floor, goal, episode.reference_path, episode.success_radius)
         start = np.asarray(start, dtype=np.float64)
         self._pose = (float(start[0]), float(start[1]), float(start[2]), float(episode.start_yaw))
-        self._trajectory = [start.copy()]
+        self._begin()
+        return self.observation()
+
+    def _begin(self) -> None:
+        """Counters and trajectory of a new episode that starts at the current pose."""
+        self._trajectory = [np.array(self._pose[:3], dtype=np.float64)]
         self.steps = 0
         self.collisions = 0
         self.contacts = 0
@@ -249,7 +273,31 @@ class VLNCEEnv:
         self.clipped_goals = 0
         self._done = False
         self.last_result = None
-        return self.observation()
+
+    def start_free(self, instruction: str, episode_id: str) -> Episode:
+        """Start a free episode for a user's instruction: the current scene, from the agent's
+        current pose (the last episode's start pose when it took no step), no goal, no reference
+        path, max_steps the default. A running episode ends first ("new_episode"). Nothing is
+        rendered: the agent has not moved, so the last observation is still the current one.
+        Returns the free Episode (goal NaN, success_radius 0, geodesic_distance NaN)."""
+        if self._state is None or self._pose is None or self._episode is None:
+            raise EpisodeNotRunningError("start_free: no scene yet (reset() an episode first)")
+        if not str(episode_id).startswith(FREE_EPISODE_PREFIX):
+            raise ValueError(f"a free episode's id starts with {FREE_EPISODE_PREFIX!r}, got {episode_id!r}")
+        if not self._done:
+            self.end("new_episode")
+        scene = self._episode
+        x, y, z, yaw = self._pose
+        self._episode = Episode(
+            episode_id=str(episode_id), trajectory_id="", scene_id=scene.scene_id,
+            start_position=(x, y, z), start_yaw=yaw, goal_position=np.full(3, np.nan),
+            success_radius=0.0, geodesic_distance=float("nan"), instruction=str(instruction),
+            instruction_tokens=[], reference_path=np.zeros((0, 3)),
+            scene_category=scene.scene_category, scene_file=scene.scene_file)
+        self._free = True
+        self._goal = self._goal_field = self._oracle = None
+        self._begin()
+        return self._episode
 
     def observation(self) -> Observation:
         """The panorama at the current pose."""
@@ -318,6 +366,8 @@ class VLNCEEnv:
 
     def distance_to_goal(self, point) -> float:
         """Geodesic distance from a point to the goal (Euclidean where the floor has no path)."""
+        if self._free:
+            raise NoGoalError(f"free episode {self._episode.episode_id} has no goal")
         d = float(np.asarray(self._goal_field.distance(np.asarray(point, dtype=np.float64))).reshape(-1)[0])
         if math.isfinite(d):
             return d
@@ -327,6 +377,17 @@ class VLNCEEnv:
         """The measures of the episode so far (ended or not)."""
         if self._episode is None:
             raise EpisodeNotRunningError("result: no episode has been started")
+        if (not self._done or self.last_result is None) and self._free:
+            nan = float("nan")
+            points = self.trajectory
+            episode = self._episode
+            return EpisodeMetrics(
+                episode_id=episode.episode_id, scene_id=str(episode.scene_id),
+                scene_category=str(episode.scene_category), end_reason=end_reason, success=False,
+                oracle_success=False, trajectory_length=trajectory_length(points),
+                navigation_error=nan, spl=nan, ndtw=nan, sdtw=nan, collisions=self.collisions,
+                steps=self.steps, rejected_goals=self.rejected_goals,
+                clipped_goals=self.clipped_goals, trajectory=points.tolist())
         if not self._done or self.last_result is None:
             episode = self._episode
             reference = episode.gt_locations if episode.gt_locations is not None else episode.reference_path
@@ -343,6 +404,8 @@ class VLNCEEnv:
         """The geodesic expert's waypoint from pose (default: the agent's pose)."""
         if self._episode is None:
             raise EpisodeNotRunningError("oracle: no episode has been started")
+        if self._free:
+            raise NoGoalError(f"free episode {self._episode.episode_id} has no goal: no oracle waypoint")
         query = self._pose if pose is None else tuple(float(v) for v in pose)
         if len(query) != 4 or not all(math.isfinite(v) for v in query):
             raise ValueError(f"pose must be a finite (x, y, z, yaw), got {pose!r}")
