@@ -29,6 +29,7 @@ setup(
             "navigator = difnav_policy.nodes.navigator_node:main",
             "dagger_expert = difnav_policy.nodes.dagger_expert_node:main",
             "baseline = difnav_policy.nodes.baseline_node:main",
+            "panorama_assembler = difnav_policy.nodes.panorama_assembler_node:main",
             "waypoint_follower = difnav_policy.nodes.waypoint_follower_node:main",
             "train = difnav_policy.cli.train:main",
             "evaluate = difnav_policy.cli.evaluate:main",

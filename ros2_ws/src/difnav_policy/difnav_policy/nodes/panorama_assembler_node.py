@@ -1,0 +1,481 @@
+"""panorama_assembler: a robot's standard cameras -> difnav_msgs/Panorama on /panorama.
+
+Thin ROS wrapper around difnav_policy.robot.assembler (the geometry, the precomputed maps, the
+fill and coverage conventions) and difnav_policy.robot.sync (an approximate-time synchroniser in
+plain Python: message_filters is not in the pip wheels). Imports no difnav_sim: a robot installs
+difnav_msgs and difnav_policy only.
+
+Modes (parameter `mode`):
+- cameras: N pinhole cameras named by `cameras`; each has a colour stream, an optional depth
+  stream and their CameraInfo topics, and a pose on base_link (`<name>.yaw_deg`, ...).
+  Parameter files: config/panorama_four_cameras.yaml.
+- equirect: one equirectangular 360 camera (`equirect.rgb_topic`, optional `equirect.depth_topic`
+  whose values are ranges); no CameraInfo needed. Parameter file: config/panorama_equirect.yaml.
+
+Every image stream (colour and depth of every camera) is synchronised by header stamp within
+`slop`; the Panorama's header stamp is the mean of the set's stamps, its frame `frame_id`
+(base_link). The maps are rebuilt whenever a calibration (or, for equirect and hfov fallbacks,
+an image size) changes; each build logs the per-view coverage and publishes it on ~/coverage
+(std_msgs/Float32MultiArray, one value per view in heading order, transient local).
+
+QoS: image and CameraInfo subscriptions are best effort and volatile (they match reliable and
+best-effort camera drivers alike); /panorama is published reliable and transient local with
+depth 1, which matches both of the navigator's readers (its default reliable / transient-local
+one and its sensor_qos best-effort one).
+
+Robustness: an image with an unknown encoding, inconsistent fields or a size that differs from
+its CameraInfo, an uncalibrated CameraInfo (K = 0), a missing CameraInfo, NaN depth and stamps
+that jump back each give a clear throttled log line and drop what they concern; the node keeps
+running. SIGINT / SIGTERM stop it cleanly (exit status 0) after the running callback.
+"""
+
+from __future__ import annotations
+
+import array
+import math
+import re
+import signal
+import sys
+import time
+import traceback
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Float32MultiArray, MultiArrayDimension
+
+from difnav_msgs.msg import Panorama
+from difnav_policy.robot.assembler import (AssemblerInputError, CameraPose, EquirectCamera,
+                                           PinholeCamera, SourceCamera, SourceImage, ViewSpec,
+                                           build_maps)
+from difnav_policy.robot.sync import ApproximateTimeSync
+
+SENSOR_QOS = QoSProfile(depth=5, history=QoSHistoryPolicy.KEEP_LAST,
+                        reliability=QoSReliabilityPolicy.BEST_EFFORT,
+                        durability=QoSDurabilityPolicy.VOLATILE)
+PANORAMA_OUT_QOS = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
+                              reliability=QoSReliabilityPolicy.RELIABLE,
+                              durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
+LOG_PERIOD = 5.0  # seconds between two log lines of one kind
+NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+
+
+class _Throttle:
+    """One log line per key and period (wall time: a simulated clock may jump)."""
+
+    def __init__(self, logger, period: float = LOG_PERIOD):
+        self.logger, self.period, self.last = logger, period, {}
+
+    def __call__(self, key, text: str, level: str = "warning") -> None:
+        now = time.monotonic()
+        if now - self.last.get(key, -math.inf) >= self.period:
+            self.last[key] = now
+            getattr(self.logger, level)(text)
+
+
+class _Stream:
+    """One image stream: a camera's colour or depth images (and their CameraInfo)."""
+
+    def __init__(self, index: int, camera: int, name: str, kind: str, topic: str,
+                 info_topic: str | None, fallback_hfov: float):
+        self.index, self.camera, self.name, self.kind = index, camera, name, kind
+        self.topic, self.info_topic, self.fallback_hfov = topic, info_topic, fallback_hfov
+        self.calibration: PinholeCamera | None = None
+        self.image_size: tuple[int, int] | None = None
+        self.images = 0
+
+    @property
+    def label(self) -> str:
+        return f"{self.name} {self.kind} ({self.topic})"
+
+    def model(self, equirect: bool):
+        if equirect:
+            return None if self.image_size is None else EquirectCamera(*self.image_size)
+        if self.calibration is not None:
+            return self.calibration
+        if self.fallback_hfov > 0 and self.image_size is not None:
+            return PinholeCamera.from_hfov(*self.image_size, self.fallback_hfov)
+        return None
+
+
+def stamp_ns(header) -> int:
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+class PanoramaAssemblerNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("panorama_assembler", **kwargs)
+        self.throttle = _Throttle(self.get_logger())
+        p = self._declare
+        mode = p("mode", "cameras", "cameras: N pinhole cameras (`cameras`); equirect: one "
+                 "equirectangular 360 camera (`equirect.*`)")
+        num_views = p("num_views", 12, "views of the panorama, at headings i * 360 / num_views "
+                      "deg counter-clockwise from base_link +x (the checkpoint's)")
+        hfov_deg = p("hfov_deg", 90.0, "horizontal (and, square pixels, vertical per pixel) "
+                     "field of view of every view [deg] (the checkpoint's: 90)")
+        width = p("width", 64, "view width [px] (the checkpoint's rgb_hw)")
+        height = p("height", 64, "view height [px] (the checkpoint's rgb_hw)")
+        max_depth = p("max_depth", 10.0, "depth is clipped to this [m]; uncovered pixels and "
+                      "invalid depth read as max_depth (the checkpoint's max_depth)")
+        self.slop = p("slop", 0.05, "the stamps of one synchronised set of images (every colour "
+                      "and depth stream) span at most this [s]")
+        queue_size = p("queue_size", 10, "images kept per stream while waiting for a match")
+        self.projection_distance = p(
+            "projection_distance", 3.0, "camera offsets: rays are matched as if the scene were a "
+            "sphere of this radius [m] around the panorama origin (base_link x, y at the cameras' "
+            "mean height); 0: at infinity (offsets ignored for sampling, still used for depth)")
+        self.rgb_supersample = p("rgb_supersample", 1, "colour samples per pixel and axis, "
+                                 "averaged (1: nearest neighbour, like the renderer's one ray "
+                                 "per pixel); depth is always nearest")
+        self.frame_id = p("frame_id", "base_link", "frame_id of the published panorama")
+        if mode not in ("cameras", "equirect"):
+            raise ValueError(f"mode must be cameras or equirect, got {mode!r}")
+        if self.rgb_supersample < 1:
+            raise ValueError(f"rgb_supersample must be >= 1, got {self.rgb_supersample}")
+        self.view = ViewSpec(num_views=num_views, width=width, height=height,
+                             hfov=math.radians(hfov_deg), max_depth=max_depth)
+        self.equirect = mode == "equirect"
+        self.cameras, self.streams = (self._equirect_streams() if self.equirect
+                                      else self._camera_streams())
+        self.sync = ApproximateTimeSync(len(self.streams), self.slop, queue_size,
+                                        on_jump=self._on_jump)
+        self.maps = None
+        self.maps_key = None
+        self.published = 0
+        self.last_published = time.monotonic()
+        self.started = time.monotonic()
+
+        self.publisher = self.create_publisher(Panorama, "panorama", PANORAMA_OUT_QOS)
+        self.coverage_publisher = self.create_publisher(
+            Float32MultiArray, "~/coverage",
+            QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
+                       durability=QoSDurabilityPolicy.TRANSIENT_LOCAL))
+        for stream in self.streams:
+            self.create_subscription(Image, stream.topic,
+                                     lambda msg, s=stream: self._guarded(self._on_image, s, msg),
+                                     SENSOR_QOS)
+            if stream.info_topic:
+                self.create_subscription(
+                    CameraInfo, stream.info_topic,
+                    lambda msg, s=stream: self._guarded(self._on_info, s, msg), SENSOR_QOS)
+        self.create_timer(LOG_PERIOD, lambda: self._guarded(self._report, None, None))
+        lines = [f"{s.label}" + (f", CameraInfo {s.info_topic}" if s.info_topic else "")
+                 for s in self.streams]
+        self.get_logger().info(
+            f"assembling {num_views} views of {width}x{height}, hfov {hfov_deg:g} deg, "
+            f"max_depth {max_depth:g} m from {len(self.cameras)} camera(s), slop {self.slop:g} s: "
+            + "; ".join(lines))
+
+    # --- parameters --------------------------------------------------------------------------
+    def _declare(self, name, default, description):
+        numeric = isinstance(default, float)
+        descriptor = ParameterDescriptor(description=description, dynamic_typing=numeric)
+        value = self.declare_parameter(name, default, descriptor).value
+        if numeric:  # yaw_deg: 90 (an integer in a params file) is fine
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"parameter {name} must be a number, got {value!r}")
+            value = float(value)
+            if not math.isfinite(value):
+                raise ValueError(f"parameter {name} must be finite, got {value!r}")
+        return value
+
+    def _pose(self, prefix: str, default_yaw_deg: float) -> CameraPose:
+        p = self._declare
+        return CameraPose(
+            x=p(f"{prefix}.x", 0.0, "position on base_link [m] (forward)"),
+            y=p(f"{prefix}.y", 0.0, "position on base_link [m] (left)"),
+            z=p(f"{prefix}.z", 0.0, "position on base_link [m] (up)"),
+            yaw=math.radians(p(f"{prefix}.yaw_deg", float(default_yaw_deg),
+                               "heading of the optical axis on base_link [deg], counter-clockwise "
+                               "from +x (0 front, 90 left)")),
+            pitch=math.radians(p(f"{prefix}.pitch_deg", 0.0,
+                                 "tilt [deg], positive looks down (REP 103)")),
+            roll=math.radians(p(f"{prefix}.roll_deg", 0.0, "roll about the optical axis [deg]")))
+
+    def _camera_streams(self):
+        names = list(self._declare(
+            "cameras", ["front", "left", "back", "right"],
+            "camera names; each has the parameters <name>.rgb_topic, .rgb_info_topic, "
+            ".depth_topic, .depth_info_topic, .x, .y, .z, .yaw_deg (default: listed "
+            "counter-clockwise from the front, evenly spaced), .pitch_deg, .roll_deg, .hfov_deg"))
+        if not names:
+            raise ValueError("no cameras: set the `cameras` parameter (see "
+                             "config/panorama_four_cameras.yaml)")
+        if len(set(names)) != len(names) or not all(NAME.match(n) for n in names) \
+                or "equirect" in names:
+            raise ValueError(f"camera names must be unique identifiers (letters, digits, _), "
+                             f"other than 'equirect'; got {names}")
+        cameras, streams = [], []
+        for index, name in enumerate(names):
+            p = self._declare
+            rgb_topic = p(f"{name}.rgb_topic", f"/camera_{name}/color/image_raw",
+                          "colour images (rgb8, bgr8, rgba8, bgra8, mono8); empty: none")
+            rgb_info = p(f"{name}.rgb_info_topic", f"/camera_{name}/color/camera_info",
+                         "CameraInfo of the colour images")
+            depth_topic = p(f"{name}.depth_topic", f"/camera_{name}/depth/image_rect_raw",
+                            "depth images (32FC1 m or 16UC1 mm, z-depth, sharing the colour "
+                            "camera's pose); empty: a colour-only camera")
+            depth_info = p(f"{name}.depth_info_topic", f"/camera_{name}/depth/camera_info",
+                           "CameraInfo of the depth images; empty: the colour CameraInfo "
+                           "(depth registered to colour)")
+            pose = self._pose(name, index * 360.0 / len(names))
+            hfov = p(f"{name}.hfov_deg", 0.0, "used only while no valid CameraInfo has arrived: "
+                     "an ideal camera of this horizontal field of view [deg] (centred principal "
+                     "point, square pixels, no distortion); 0: wait for CameraInfo")
+            if not 0.0 <= hfov < 180.0:
+                raise ValueError(f"{name}.hfov_deg must be in [0, 180), got {hfov}")
+            if not rgb_topic and not depth_topic:
+                raise ValueError(f"camera {name} has neither rgb_topic nor depth_topic")
+            cameras.append((name, pose))
+            if rgb_topic:
+                streams.append(_Stream(len(streams), index, name, "rgb", rgb_topic,
+                                       rgb_info or None, math.radians(hfov)))
+            if depth_topic:
+                info = depth_info or rgb_info
+                if not info and hfov <= 0:
+                    raise ValueError(f"camera {name}: depth needs a CameraInfo topic or hfov_deg")
+                streams.append(_Stream(len(streams), index, name, "depth", depth_topic,
+                                       info or None, math.radians(hfov)))
+            if rgb_topic and not rgb_info and hfov <= 0:
+                raise ValueError(f"camera {name}: rgb_info_topic is empty and hfov_deg is 0")
+        return cameras, streams
+
+    def _equirect_streams(self):
+        p = self._declare
+        rgb_topic = p("equirect.rgb_topic", "/camera_360/image_raw",
+                      "equirectangular colour images (360 x 180 deg, centre column forward)")
+        depth_topic = p("equirect.depth_topic", "/camera_360/depth/image_raw",
+                        "equirectangular depth images of the same layout, values are ranges "
+                        "(distance from the camera centre; 32FC1 m or 16UC1 mm); empty: none")
+        pose = self._pose("equirect", 0.0)
+        if not rgb_topic:
+            raise ValueError("equirect.rgb_topic is empty")
+        streams = [_Stream(0, 0, "equirect", "rgb", rgb_topic, None, 0.0)]
+        if depth_topic:
+            streams.append(_Stream(1, 0, "equirect", "depth", depth_topic, None, 0.0))
+        return [("equirect", pose)], streams
+
+    # --- callbacks ---------------------------------------------------------------------------
+    def _guarded(self, callback, stream, msg):
+        """Nothing a message does may stop the node: an unexpected error is a throttled line."""
+        try:
+            callback(stream, msg)
+        except Exception as error:  # noqa: BLE001
+            where = callback.__name__ if stream is None else f"{callback.__name__} {stream.label}"
+            self.throttle(("error", where), f"{where}: unexpected {type(error).__name__}: {error}"
+                          f"\n{traceback.format_exc(limit=4)}", "error")
+
+    def _on_info(self, stream: _Stream, msg) -> None:
+        try:
+            calibration = PinholeCamera.from_camera_info(msg)
+        except (AssemblerInputError, ValueError, TypeError) as error:
+            self.throttle(("info", stream.index), f"CameraInfo on {stream.info_topic} is unusable "
+                          f"({error}); {stream.label} waits for a valid one"
+                          + (" (or uses hfov_deg)" if stream.fallback_hfov > 0 else ""))
+            return
+        if calibration != stream.calibration:
+            if calibration.distortion_ignored:
+                self.get_logger().warning(
+                    f"CameraInfo on {stream.info_topic}: distortion model "
+                    f"'{calibration.distortion_model}' is not handled (plumb_bob, "
+                    "rational_polynomial, equidistant are); its distortion is ignored")
+            stream.calibration = calibration
+
+    def _on_image(self, stream: _Stream, msg) -> None:
+        try:
+            image = SourceImage.from_message(msg, stream.kind)
+        except AssemblerInputError as error:
+            self.throttle(("image", stream.index), f"dropping images on {stream.topic}: {error}")
+            return
+        stream.images += 1
+        stream.image_size = (image.width, image.height)
+        result = self.sync.add(stream.index, stamp_ns(msg.header), image)
+        if result is not None:
+            self._on_set(*result)
+
+    def _on_jump(self, stream_index: int, seconds: float) -> None:
+        stream = self.streams[stream_index]
+        self.throttle("jump", f"stamps on {stream.topic} jumped back by {seconds:.3f} s (clock "
+                      "reset, bag loop or simulator restart): the synchroniser starts over")
+
+    def _on_set(self, stamp: int, images) -> None:
+        models = [s.model(self.equirect) for s in self.streams]
+        missing = [s for s, m in zip(self.streams, models) if m is None]
+        if missing:
+            topics = dict.fromkeys(s.info_topic or s.label for s in missing)
+            self.throttle("calibration", "no CameraInfo yet on " + ", ".join(topics)
+                          + ": frames are dropped until it arrives (or set <camera>.hfov_deg for "
+                          "an uncalibrated camera)")
+            return
+        for stream, model, image in zip(self.streams, models, images):
+            if (image.width, image.height) != (model.width, model.height):
+                self.throttle(("size", stream.index), f"dropping a frame: {stream.label} image is "
+                              f"{image.width}x{image.height}, its CameraInfo "
+                              f"({stream.info_topic}) says {model.width}x{model.height}")
+                return
+        if self.maps is None or models != self.maps_key:
+            self._build(models)
+        rgb = [None] * len(self.cameras)
+        depth = [None] * len(self.cameras)
+        for stream, image in zip(self.streams, images):
+            (rgb if stream.kind == "rgb" else depth)[stream.camera] = image
+        try:
+            rgb_views, depth_views, _ = self.maps.assemble(rgb, depth)
+        except AssemblerInputError as error:
+            self.throttle("assemble", f"dropping a frame: {error}")
+            return
+        self.publisher.publish(self._panorama(stamp, rgb_views, depth_views))
+        self.published += 1
+        self.last_published = time.monotonic()
+        if self.published == 1:
+            self.get_logger().info("first panorama published")
+
+    def _build(self, models) -> None:
+        cameras = []
+        for index, (name, pose) in enumerate(self.cameras):
+            kinds = {s.kind: m for s, m in zip(self.streams, models) if s.camera == index}
+            cameras.append(SourceCamera(name=name, pose=pose, rgb=kinds.get("rgb"),
+                                        depth=kinds.get("depth")))
+        started = time.perf_counter()
+        self.maps = build_maps(self.view, cameras, self.projection_distance, self.rgb_supersample)
+        self.maps_key = models
+        elapsed = time.perf_counter() - started
+        coverage = self.maps.coverage
+        text = " ".join(f"{c:.2f}" for c in coverage)
+        self.get_logger().info(
+            f"maps built in {elapsed * 1e3:.0f} ms; coverage per view (heading order, rgb and "
+            f"depth): {text} (mean {coverage.mean():.3f}); uncovered pixels read rgb 0, depth "
+            f"max_depth")
+        if coverage.min() < 1.0:
+            self.get_logger().warning(
+                f"{(1.0 - coverage.mean()) * 100:.1f}% of the panorama is seen by no camera "
+                f"(views below 1.0: {[i for i, c in enumerate(coverage) if c < 1.0]})")
+        msg = Float32MultiArray()
+        msg.layout.dim.append(MultiArrayDimension(label="view", size=len(coverage), stride=1))
+        msg.data = [float(c) for c in coverage]
+        self.coverage_publisher.publish(msg)
+
+    def _panorama(self, stamp: int, rgb_views: np.ndarray, depth_views: np.ndarray) -> Panorama:
+        msg = Panorama()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp), 1_000_000_000)
+        msg.header.frame_id = self.frame_id
+        msg.hfov = float(self.view.hfov)
+        msg.max_depth = float(self.view.max_depth)
+        msg.headings = [float(h) for h in self.view.headings()]
+        h, w = self.view.height, self.view.width
+        depth_views = np.ascontiguousarray(depth_views, dtype="<f4")
+        for kind, views, encoding, step in (("rgb", rgb_views, "rgb8", w * 3),
+                                            ("depth", depth_views, "32FC1", w * 4)):
+            images = []
+            for view in views:
+                image = Image(height=h, width=w, encoding=encoding, is_bigendian=0, step=step)
+                image.header = msg.header
+                buffer = array.array("B")
+                buffer.frombytes(np.ascontiguousarray(view).reshape(-1).view(np.uint8))
+                image.data = buffer
+                images.append(image)
+            setattr(msg, kind, images)
+        return msg
+
+    def _report(self, _stream, _msg) -> None:
+        """Every LOG_PERIOD without a panorama: say what is missing."""
+        if time.monotonic() - self.last_published < LOG_PERIOD:
+            return
+        silent = [s.topic for s in self.streams if s.images == 0]
+        if silent:
+            self.throttle("silent", "no images yet on " + ", ".join(silent))
+            return
+        uncalibrated = [s.info_topic or s.label for s in self.streams
+                        if s.model(self.equirect) is None]
+        if uncalibrated:
+            self.throttle("calibration", "no CameraInfo yet on "
+                          + ", ".join(dict.fromkeys(uncalibrated))
+                          + ": frames are dropped until it arrives")
+            return
+        newest = [q[-1][0] for q in self.sync.queues if q]
+        if len(newest) == len(self.streams):
+            spread = (max(newest) - min(newest)) / 1e9
+            self.throttle("nosync", f"no panorama for {time.monotonic() - self.last_published:.0f}"
+                          f" s: the newest images' stamps span {spread:.3f} s, more than slop "
+                          f"{self.slop:g} s?")
+
+
+# ----------------------------------------------------------------------------------------------
+# Running: SIGINT / SIGTERM handled here, not by rclpy (whose handlers invalidate the context at
+# once, from another thread, so a callback publishing then dies with a traceback). A signal
+# during startup stops at once; one while spinning lets the running callback finish and the
+# cleanup run; a second one acts as if these handlers were not there.
+
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class _StopSignals:
+    def __init__(self):
+        self.received = None
+        # A signal ignored from the start (SIGINT of a background job) stays ignored.
+        self.previous = {s: signal.getsignal(s) for s in _SIGNALS
+                         if signal.getsignal(s) is not signal.SIG_IGN}
+        self._install(self._interrupt)
+
+    def _install(self, handler):
+        for number in self.previous:
+            signal.signal(number, handler)
+
+    @staticmethod
+    def _interrupt(number, frame):
+        raise KeyboardInterrupt
+
+    def _request(self, number, frame):
+        self.received = number
+        self.restore()
+
+    def restore(self):
+        for number, handler in self.previous.items():
+            signal.signal(number, signal.SIG_DFL if handler is None else handler)
+
+    def spin(self, node, period: float = 0.1) -> None:
+        self._install(self._request)
+        executor = SingleThreadedExecutor(context=node.context)
+        executor.add_node(node)
+        try:
+            while self.received is None and executor.context.ok():
+                executor.spin_once(timeout_sec=period)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            self.restore()
+            executor.remove_node(node)
+
+
+def main(argv=None) -> int:
+    rclpy.init(args=sys.argv if argv is None else argv,
+               signal_handler_options=SignalHandlerOptions.NO)
+    signals = _StopSignals()
+    try:
+        node = PanoramaAssemblerNode()
+    except (ValueError, AssemblerInputError, ParameterException) as error:
+        signals.restore()
+        print(f"panorama_assembler: cannot start: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    except KeyboardInterrupt:
+        signals.restore()
+        rclpy.try_shutdown()
+        return 0
+    try:
+        signals.spin(node)
+    finally:
+        node.get_logger().info(f"stopping: {node.published} panoramas published")
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
