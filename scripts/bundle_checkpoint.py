@@ -1,7 +1,7 @@
 """Copy a trained checkpoint into the package as the bundled default, without its trainer state.
 
     python scripts/bundle_checkpoint.py RUN_DIR/final.pt [--stop-threshold T] [--num-samples N]
-        [--goal-stop METRES DECISIONS [--goal-stop-fallback SEEN_M]] [--description TEXT]
+        [--description TEXT]
 
 The trainer state (raw weights, optimizer, scheduler, EMA) is what makes `train --resume`
 possible and is 4-5 times the model's size; the bundled copy keeps the EMA weights, config,
@@ -9,11 +9,9 @@ action stats and versions only. Writes ros2_ws/src/difnav_policy/checkpoints/dif
 --stop-threshold writes a stop threshold chosen on a held-out part of train into the config
 (`in_process eval --stop-threshold` measures one without re-bundling); --num-samples the
 diffusion samples per decision that the navigator draws by default (`--num-samples` of the
-evaluations measures them); --goal-stop a stop on the goal head's distance instead of the
-distance head's (config stop_signal "goal_head", goal_stop_m, stop_consecutive), chosen with
-`evaluation.stop_rules` on a held-out part of train; --goal-stop-fallback keeps the distance
-head's stop until the goal head has found its landmark within SEEN_M (goal_stop_fallback,
-goal_seen_m: a landmark goal head's stop for instructions that name only a room).
+evaluations measures them); --description the text the navigator logs when it loads the
+checkpoint (stored as extra["description"]). The bundled copy must load in the product: a
+checkpoint that uses a research lever is refused (difnav_policy.legacy_config).
 """
 
 import argparse
@@ -33,11 +31,6 @@ def main(argv=None) -> int:
                         help="the config's stop_threshold (normalised distance, stop_mode 'distance')")
     parser.add_argument("--num-samples", type=int, default=None,
                         help="the config's num_samples (samples per decision; the medoid is executed)")
-    parser.add_argument("--goal-stop", nargs=2, type=float, default=None, metavar=("METRES", "DECISIONS"),
-                        help="stop when the goal head's distance is below METRES at DECISIONS decisions in a row")
-    parser.add_argument("--goal-stop-fallback", type=float, default=None, metavar="SEEN_M",
-                        help="with --goal-stop: the distance head's stop until the goal head's distance is "
-                             "first below SEEN_M")
     parser.add_argument("--out", type=Path, default=TARGET, help="where to write (default: the bundled default)")
     parser.add_argument("--description", default="DifNav bundled default (trained on the procedural datasets)")
     args = parser.parse_args(argv)
@@ -58,23 +51,12 @@ def main(argv=None) -> int:
         if args.num_samples < 1:
             parser.error(f"--num-samples must be >= 1, got {args.num_samples}")
         payload["config"] = {**payload["config"], "num_samples": int(args.num_samples)}
-    if args.goal_stop_fallback is not None and args.goal_stop is None:
-        parser.error("--goal-stop-fallback modifies --goal-stop: give both")
-    if args.goal_stop is not None:
-        from difnav_policy.model.config import DifNavConfig
+    from difnav_policy.model.config import DifNavConfig
 
-        metres, decisions = args.goal_stop
-        config = {**payload["config"], "stop_signal": "goal_head", "goal_stop_m": metres,
-                  "stop_consecutive": int(decisions)}
-        if args.goal_stop_fallback is not None:
-            config |= {"goal_stop_fallback": True, "goal_seen_m": args.goal_stop_fallback}
-        try:
-            if decisions != int(decisions):
-                raise ValueError(f"DECISIONS must be a whole number, got {decisions}")
-            DifNavConfig.from_dict(config)
-        except ValueError as error:
-            parser.error(f"--goal-stop: {error}")
-        payload["config"] = config
+    try:
+        DifNavConfig.from_stored(payload["config"])
+    except ValueError as error:
+        parser.error(f"{args.source}: {error}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     torch.save(payload, args.out)
     print(f"{args.out} ({args.out.stat().st_size / 1e6:.1f} MB)")

@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
-# Session 6's recipe as run (2026-12-16), in process, one command: E6 of session 5 (config
+# E7's recipe as run (2026-12-16; the bundled R1 starts from E7), in process, one command: E6 (config
 # bundled.json + goal_auxiliary_weight 0.5 + panorama_instruction_attention, 2000 x 64 on the
 # default dataset's clean + DART demonstrations), then E7: E6 continued for 7000 x 64 with its
 # depth CNN frozen on data/big (1440 routes in 9 scenes, shared starts), less a held-out part of
 # train (27 routes) on which the stop threshold is chosen; then the whole val_seen and
 # val_unseen. About 2.5 hours on 2 cores when run alone; every step skips what it finds done
-# and the trainings resume. Results: docs/experiments.md (session 6).
+# and the trainings resume. Results: docs/experiments.md (E6, E7).
 #   scripts/recipe_big_routes.sh [OUT]     (default runs/s6; E6 goes to OUT/e6)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -15,7 +15,7 @@ out=${1:-runs/s6}
 bundled=ros2_ws/src/difnav_policy/config/bundled.json
 eval_run() { python -m difnav_policy.cli.in_process eval --dataset data/big "$@"; }
 
-# E6 (session 5), unless given: OUT/e6/e6_goal_pano.pt
+# E6, unless given: OUT/e6/e6_goal_pano.pt
 e6=$out/e6/e6_goal_pano.pt
 if [ ! -f "$out/e6/.done" ]; then
   scripts/collect_demos.sh "$out/e6"

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # make test: each package's pytest suite through colcon test, and the cross-process tests in
-# tests/, side by side (the cross-process tests mostly wait on other processes). Exits non-zero
-# when any test fails and prints one summary line of the counts.
+# tests/ then the research tools' tests in research/tests/ (about a minute), side by side with the
+# package suites (the cross-process tests mostly wait on other processes). Exits non-zero when any
+# test fails and prints one summary line of the counts.
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -19,6 +20,7 @@ packages=$!
 
 status=0
 python -m pytest -q -p no:cacheprovider tests --junitxml="$RESULTS/cross_process.xml" || status=1
+python -m pytest -q -p no:cacheprovider research/tests --junitxml="$RESULTS/research.xml" || status=1
 wait $packages || status=1
 echo "[test] package suites (colcon test):"
 cat "$RESULTS/colcon_test.log"

@@ -1,5 +1,6 @@
 """scripts/bundle_checkpoint.py: the bundled copy drops the trainer state and writes the chosen
-stop threshold and samples per decision into the config; wrong values are refused."""
+stop threshold and samples per decision into the config; wrong values, and checkpoints the
+product cannot load, are refused."""
 
 import importlib.util
 from pathlib import Path
@@ -41,29 +42,13 @@ def test_bundling_keeps_the_weights_and_sets_the_chosen_settings(tmp_path):
     assert not (tmp_path / "bad.pt").exists()
 
 
-def test_bundling_a_goal_head_stop(tmp_path):
-    config = DifNavConfig(rgb_hw=(16, 16), depth_hw=(16, 16), rgb_input_size=32, depth_input_size=16,
-                          hidden_size=32, num_heads=2, down_dims=(16, 32), diffusion_step_embed_dim=16,
-                          distance_mlp=(16,), goal_auxiliary_weight=0.5, goal_head_kind="view_pointer")
-    source = save_checkpoint(tmp_path / "run.pt", DifNavPolicy(config), {})
-    out = tmp_path / "bundled.pt"
-    main = bundle_main()
-    assert main([str(source), "--goal-stop", "1.5", "2", "--out", str(out)]) == 0
-    bundled, _ = load_checkpoint(out)
-    assert (bundled.config.stop_signal, bundled.config.goal_stop_m, bundled.config.stop_consecutive) == \
-        ("goal_head", 1.5, 2)
-    no_goal_head = save_checkpoint(tmp_path / "plain.pt", DifNavPolicy(DifNavConfig(
+def test_a_checkpoint_of_a_research_lever_is_not_bundled(tmp_path):
+    source = save_checkpoint(tmp_path / "run.pt", DifNavPolicy(DifNavConfig(
         rgb_hw=(16, 16), depth_hw=(16, 16), rgb_input_size=32, depth_input_size=16, hidden_size=32, num_heads=2,
         down_dims=(16, 32), diffusion_step_embed_dim=16, distance_mlp=(16,))), {})
-    for bad_source, bad in ((source, ["1.5", "0"]), (source, ["-1", "1"]), (source, ["1.5", "1.5"]),
-                            (no_goal_head, ["1.5", "1"])):
-        with pytest.raises(SystemExit):
-            main([str(bad_source), "--goal-stop", *bad, "--out", str(tmp_path / "bad.pt")])
-    assert not (tmp_path / "bad.pt").exists()
-    assert main([str(source), "--goal-stop", "1.5", "2", "--goal-stop-fallback", "8", "--out", str(out)]) == 0
-    bundled, _ = load_checkpoint(out)
-    assert (bundled.config.goal_stop_fallback, bundled.config.goal_seen_m) == (True, 8.0)
-    for bad in (["--goal-stop-fallback", "8"], ["--goal-stop", "1.5", "2", "--goal-stop-fallback", "0"]):
-        with pytest.raises(SystemExit):
-            main([str(source), *bad, "--out", str(tmp_path / "bad.pt")])
+    payload = torch.load(source, weights_only=True)
+    payload["config"] = {**payload["config"], "stop_consecutive": 2}  # a research lever, as stored before
+    torch.save(payload, source)
+    with pytest.raises(SystemExit):
+        bundle_main()([str(source), "--out", str(tmp_path / "bad.pt")])
     assert not (tmp_path / "bad.pt").exists()

@@ -3,7 +3,11 @@
 decide() validates one panorama against the checkpoint's config, encodes it with the frozen
 encoders, builds the policy batch from the history buffer, samples waypoints, converts the
 executed one from the agent frame to the world frame with the pose, and records this decision
-point into the history.
+point into the history. The episode stops at the first decision whose stop fires.
+
+A subclass extends the loop through policy_batch (what the policy reads at a decision) and
+episode_stops (whether a decision ends the episode); research/ does so for its diagnosis
+controls and multi-decision stops.
 """
 
 from __future__ import annotations
@@ -18,7 +22,6 @@ import numpy as np
 import torch
 
 from .checkpoint import observation_spec
-from .episode_stop import EpisodeStop
 from .history import HistoryBuffer, build_policy_batch
 from .model.policy import DifNavPolicy
 
@@ -117,33 +120,19 @@ class NavigatorAgent:
             self.generator.seed()
         self.history = HistoryBuffer(self.config.history_len, self.config.history_form, self.config.sparse_stride)
         self.instruction: str | None = None
-        self.goal: np.ndarray | None = None
-        self.stated_goal: np.ndarray | None = None
         self._instr = None
         self.step = 0
-        self._stop = EpisodeStop(self.config.stop_consecutive, self.config.goal_stop_fallback,
-                                 self.config.goal_seen_m)
         self.path_distance = 0.0
         self._last_position: np.ndarray | None = None
         self.invalid_depth_count = 0
         self._resized_from: set = set()
 
-    def reset(self, instruction: str, goal=None, seed: int | None = None, stated_goal=None) -> None:
-        """goal: world (x, y, z) of the episode's goal, for a privileged_goal checkpoint only.
-        stated_goal: world (x, y, z) of the point the instruction names, for a privileged_goal
-        checkpoint with privileged_goal_point "stated" only.
-        seed: reseed the sampler, so that this episode's samples do not depend on how many
-        decisions earlier episodes took (None: the stream goes on)."""
+    def reset(self, instruction: str, seed: int | None = None) -> None:
+        """A new episode with this instruction. seed: reseed the sampler, so that this episode's
+        samples do not depend on how many decisions earlier episodes took (None: the stream goes
+        on)."""
         if not isinstance(instruction, str) or not instruction.strip():
             raise ValueError("instruction must be a non-empty string")
-        point = self.config.privileged_goal_point
-        needed = {"goal": goal, "stated": stated_goal}.get(point, True)  # landmark_in_sight: decide() gets it
-        if self.config.privileged_goal and needed is None:
-            what = "the point its instruction names" if point == "stated" else "the episode's goal"
-            raise ValueError(f"this checkpoint is a point-goal diagnosis control (privileged_goal): "
-                             f"it needs {what}, which only in-process evaluation gives")
-        self.goal = None if goal is None else np.asarray(goal, dtype=np.float64).reshape(3)
-        self.stated_goal = None if stated_goal is None else np.asarray(stated_goal, dtype=np.float64).reshape(3)
         if seed is not None:
             self.generator.manual_seed(int(seed))
         self.instruction = instruction
@@ -151,7 +140,6 @@ class NavigatorAgent:
         self._instr = {"tokens": enc["tokens"][0], "mask": enc["mask"][0]}
         self.history.reset()
         self.step = 0
-        self._stop.reset()
         self.path_distance = 0.0
         self._last_position = None
         self.invalid_depth_count = 0
@@ -201,14 +189,21 @@ class NavigatorAgent:
                           f"checkpoint's {hw[1]}x{hw[0]}")
         return resize_views(views, hw)
 
-    def decide(self, rgb, depth, headings, pose, landmark=None) -> Decision:
-        """landmark: the named landmark's row at this pose (data.landmarks.landmark_vector), for a
-        privileged_goal checkpoint with privileged_goal_point "landmark_in_sight" only."""
+    def policy_batch(self, feats: dict[str, torch.Tensor], headings: np.ndarray, pose: np.ndarray) -> dict:
+        """The policy batch of this decision: the panorama's frozen features, the history, the
+        instruction and the episode's progress so far (history.build_policy_batch)."""
+        return build_policy_batch(feats, self.history.select(), headings, self._instr, pose, self.path_distance,
+                                  self.step, self.config.effective_history_len)
+
+    def episode_stops(self, out) -> bool:
+        """Whether this decision's policy output (ActOutput, batch of one) ends the episode."""
+        return bool(out.stop[0])
+
+    def decide(self, rgb, depth, headings, pose) -> Decision:
+        """One decision on a panorama (rgb uint8 [V, H, W, 3], depth float metres [V, H, W],
+        headings [V] rad) at pose (x, y, z, yaw) in the world frame."""
         if self._instr is None:
             raise RuntimeError("call reset(instruction) before decide()")
-        if self.config.privileged_goal_point == "landmark_in_sight" and landmark is None:
-            raise ValueError("this checkpoint is a perfect-landmark-detector control: it needs the named "
-                             "landmark's row at every decision, which only in-process evaluation gives")
         t0 = time.perf_counter()
         rgb, depth, headings, pose = self._validate(rgb, depth, headings, pose)
         if self._last_position is not None:
@@ -217,11 +212,7 @@ class NavigatorAgent:
         feats = self.policy.encode_panorama_frozen(
             torch.from_numpy(np.ascontiguousarray(rgb))[None], torch.from_numpy(depth)[None]
         )
-        batch = build_policy_batch(
-            feats, self.history.select(), headings, self._instr, pose, self.path_distance, self.step,
-            self.config.effective_history_len, goal=self.goal, stated_goal=self.stated_goal,
-            landmark=landmark,
-        )
+        batch = self.policy_batch(feats, headings, pose)
         out = self.policy.act(batch, num_samples=self.num_samples, generator=self.generator)
         self.history.push({k: v[0] for k, v in feats.items()}, pose, self.path_distance, self.step)
         self.step += 1
@@ -229,8 +220,7 @@ class NavigatorAgent:
         first = out.samples[0, :, 0].cpu().numpy().astype(np.float64)
         turn = None if out.turn is None else float(out.turn[0])
         goal_distance = math.nan if out.goal_distance is None else float(out.goal_distance[0])
-        head_stop = out.distance_head_stop is not None and bool(out.distance_head_stop[0])
-        stop = self._stop.update(bool(out.stop[0]), head_stop, goal_distance)
+        stop = self.episode_stops(out)
         return Decision(
             waypoint_world=agent_to_world(chosen[0], pose),
             samples_world=agent_to_world(first, pose),

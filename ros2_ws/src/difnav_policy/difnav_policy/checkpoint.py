@@ -4,6 +4,11 @@ A checkpoint is a torch file holding a dict: format tag and version, the config 
 trainable state_dict (the frozen encoders are rebuilt from their wheels and are not stored),
 the action stats (also in the state_dict as buffers), library versions and `extra` (e.g. the
 trainer's state). Loading checks each of these and raises CheckpointError naming the file.
+
+Every checkpoint this project has written is format version 1; older ones store config keys
+that have since been removed, which loading maps with the legacy-key shim (legacy_config): a
+checkpoint that uses an experiment lever or a diagnosis control is refused here with a pointer to
+research/, whose policy class loads it (load_checkpoint's policy_class).
 """
 
 from __future__ import annotations
@@ -47,7 +52,7 @@ def save_checkpoint(path, policy: DifNavPolicy, extra: dict[str, Any] | None = N
     return path
 
 
-def _read_payload(path: Path) -> tuple[dict[str, Any], DifNavConfig]:
+def _read_payload(path: Path, config_class: type = DifNavConfig) -> tuple[dict[str, Any], DifNavConfig]:
     if not path.is_file():
         raise CheckpointError(f"{path}: checkpoint file not found")
     try:
@@ -63,15 +68,15 @@ def _read_payload(path: Path) -> tuple[dict[str, Any], DifNavConfig]:
         if key not in payload:
             raise CheckpointError(f"{path}: checkpoint lacks {key!r}")
     try:
-        config = DifNavConfig.from_dict(payload["config"])
+        config = config_class.from_stored(payload["config"])
     except (TypeError, ValueError) as exc:
         raise CheckpointError(f"{path}: incompatible config: {exc}") from exc
     return payload, config
 
 
-def read_checkpoint_config(path) -> DifNavConfig:
+def read_checkpoint_config(path, config_class: type = DifNavConfig) -> DifNavConfig:
     """The config of a checkpoint without building the policy (e.g. to set up a simulator)."""
-    return _read_payload(Path(path))[1]
+    return _read_payload(Path(path), config_class)[1]
 
 
 def observation_spec(config: DifNavConfig) -> ObservationSpec:
@@ -88,11 +93,13 @@ def read_checkpoint_observation(path) -> ObservationSpec:
     return observation_spec(read_checkpoint_config(path))
 
 
-def load_checkpoint(path, map_location="cpu") -> tuple[DifNavPolicy, dict[str, Any]]:
+def load_checkpoint(path, map_location="cpu", policy_class: type = DifNavPolicy) -> tuple[DifNavPolicy, dict[str, Any]]:
+    """(policy, extra) of a checkpoint file, built as policy_class (DifNavPolicy; research/ passes
+    its subclass) from the stored config read into policy_class.config_class."""
     path = Path(path)
-    payload, config = _read_payload(path)
+    payload, config = _read_payload(path, policy_class.config_class)
     try:
-        policy = DifNavPolicy(config)
+        policy = policy_class(config)
     except (ValueError, ImportError, OSError) as exc:
         raise CheckpointError(f"{path}: cannot build the policy of this config: {exc}") from exc
     state = payload["state_dict"]

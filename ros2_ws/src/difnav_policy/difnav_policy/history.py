@@ -61,13 +61,11 @@ PROGRESS_STEP_SCALE = 75.0  # DifNav's decision limit
 
 GOAL_DIM = 3
 GOAL_SCALE_M = 10.0
-# (forward, left, distance) / GOAL_SCALE_M of the named landmark and 1.0 where it is in sight (data.landmarks)
-LANDMARK_DIM = 4
 
 
 def goal_vector(goal_xyz, pose) -> list[float]:
     """[forward / 10 m, left / 10 m, straight-line distance / 10 m] of the goal in the agent
-    frame: the privileged input of config.privileged_goal (the point-goal control)."""
+    frame: the goal head's training target (model/goal_head.py)."""
     x, y, _, yaw = (float(v) for v in pose)
     dx, dy = float(goal_xyz[0]) - x, float(goal_xyz[1]) - y
     c, s = math.cos(yaw), math.sin(yaw)
@@ -185,8 +183,6 @@ def build_policy_batch(
     distance: float | None = None,
     stop: bool | None = None,
     goal=None,
-    landmark=None,
-    stated_goal=None,
 ) -> dict[str, torch.Tensor]:
     """The batch dict of DifNavPolicy.compute_loss / act for one sample (batch axis of size 1).
 
@@ -194,9 +190,8 @@ def build_policy_batch(
     panorama (each tensor with a leading batch axis of 1). history_entries: newest first, at most history_len (missing slots are
     zero-filled and masked out). instr: {'tokens': [L, 384] or [1, L, 384], 'mask': [L] or
     [1, L]}. action [horizon, 2] metres in the agent frame, distance metres to the goal and stop
-    the expert stop label are added when given (training samples). goal and stated_goal: world
-    points, given as goal_vector in the agent frame (the privileged inputs and the goal head's
-    target).
+    the expert stop label are added when given (training samples). goal: the episode's goal,
+    a world point, given as goal_vector in the agent frame (the goal head's target).
     """
     if len(history_entries) > history_len:
         raise ValueError(f"{len(history_entries)} history entries for history_len {history_len}")
@@ -239,10 +234,6 @@ def build_policy_batch(
     batch["progress"] = torch.tensor([episode_progress(current_step, current_path_distance)])
     if goal is not None:
         batch["goal"] = torch.tensor([goal_vector(goal, current_pose)], dtype=torch.float32)
-    if stated_goal is not None:  # the point the instruction names (privileged_goal_point "stated")
-        batch["stated_goal"] = torch.tensor([goal_vector(stated_goal, current_pose)], dtype=torch.float32)
-    if landmark is not None:  # data.landmarks: the goal landmark's target row
-        batch["landmark"] = torch.as_tensor(np.asarray(landmark, dtype=np.float32)).reshape(1, -1)
     batch["headings"] = torch.as_tensor(np.asarray(headings, dtype=np.float32)).reshape(1, -1)
     tokens = instr["tokens"].detach().cpu().float()
     imask = instr["mask"].detach().cpu().bool()

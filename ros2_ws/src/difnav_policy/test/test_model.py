@@ -60,15 +60,18 @@ def test_presets_and_dict_round_trip():
         DifNavConfig.from_dict({"hidden": 3})
 
 
-def test_from_dict_drops_the_legacy_empty_extra():
-    """Checkpoints written before the never-read field `extra` was removed store "extra": {}."""
+def test_from_stored_drops_the_legacy_empty_extra():
+    """Checkpoints written before the never-read field `extra` was removed store "extra": {}
+    (the legacy-key shim's other rules: test_legacy_config.py)."""
     cpu = DifNavConfig.preset("cpu")
     assert "extra" not in cpu.to_dict()
-    assert DifNavConfig.from_dict({**cpu.to_dict(), "extra": {}}) == cpu
+    assert DifNavConfig.from_stored({**cpu.to_dict(), "extra": {}}) == cpu
     with pytest.raises(ValueError, match="'extra' was removed"):
-        DifNavConfig.from_dict({**cpu.to_dict(), "extra": {"note": 1}})
+        DifNavConfig.from_stored({**cpu.to_dict(), "extra": {"note": 1}})
     with pytest.raises(ValueError, match=r"unknown DifNavConfig keys: \['hidden'\]"):
-        DifNavConfig.from_dict({**cpu.to_dict(), "extra": {}, "hidden": 3})
+        DifNavConfig.from_stored({**cpu.to_dict(), "extra": {}, "hidden": 3})
+    with pytest.raises(ValueError, match="unknown DifNavConfig keys"):
+        DifNavConfig.from_dict({**cpu.to_dict(), "extra": {}})
 
 
 def test_efficientnet_classifies_a_photograph():
@@ -115,7 +118,7 @@ def test_unet_any_horizon():
 
 
 @pytest.mark.parametrize("overrides", [{}, {"action_head": "regression"}, {"history_form": "current_only"},
-                                       {"stop_mode": "weighted_classification"}, {"stop_mode": "within_radius"}])
+                                       {"stop_mode": "weighted_classification"}])
 def test_compute_loss_backward_and_training_lowers_loss(overrides):
     policy = tiny_policy(**overrides)
     batch = feature_batch()
@@ -134,21 +137,6 @@ def test_compute_loss_backward_and_training_lowers_loss(overrides):
         losses.append(float(out["loss"].detach()))
     assert policy.state_encoder.depth_cnn.net[0].weight.grad is not None
     assert losses[-1] < 0.5 * losses[0]
-
-
-def test_within_radius_stop_labels_the_goal_closer_than_the_radius():
-    policy = tiny_policy(stop_mode="within_radius", stop_radius_m=2.0)
-    head = policy.distance_head
-    distance = torch.tensor([0.5, 1.9, 2.1, 8.0])
-    confident = torch.tensor([20.0, 20.0, -20.0, -20.0])  # right about every label
-    assert float(head.loss(confident, distance, torch.zeros(4, dtype=torch.bool))) < 1e-6
-    assert float(head.loss(-confident, distance, torch.zeros(4, dtype=torch.bool))) > 10.0
-    metres, score, stop = head.decide(confident)
-    assert torch.isnan(metres).all()
-    assert stop.tolist() == [True, True, False, False]
-    for bad in (0.0, -1.0, float("inf")):
-        with pytest.raises(ValueError, match="stop_radius_m"):
-            DifNavConfig(stop_radius_m=bad)
 
 
 def test_act_shapes_determinism_and_stop_rule():

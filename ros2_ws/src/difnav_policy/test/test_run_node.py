@@ -17,7 +17,7 @@ from difnav_policy.nodes.outputs import run_node
 # The scenario runs in its own process, which can be timed out. It starts with SIGINT's default
 # handler: a test run started as a background job inherits SIGINT ignored, and run_node keeps
 # an ignored SIGINT ignored (by design: Ctrl-C is not meant for background jobs), so the SIGINT
-# case then never stopped (the hang that earlier sessions took for a timer starved by load).
+# case then never stopped (the hang that was once taken for a timer starved by load).
 SIGNAL_DURING_CALLBACK = """
 import json, os, signal, sys, time
 signal.signal(signal.SIGINT, signal.default_int_handler)

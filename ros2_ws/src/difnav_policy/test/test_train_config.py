@@ -11,6 +11,8 @@ import pytest
 
 from difnav_policy.dagger import rounds
 from difnav_policy.experiments import ablations, dagger_protocol
+from difnav_policy.cli import train as train_cli
+from difnav_policy.model.policy import DifNavPolicy
 from difnav_policy.training import train as train_module
 from difnav_policy.training.config import (TrainConfig, TrainConfigError, add_train_arguments,
                                            flag, train_config_from_args)
@@ -155,7 +157,7 @@ TRAIN_ARGVS = [
 @pytest.mark.parametrize("argv", TRAIN_ARGVS)
 def test_train_flags_parse_as_before(argv):
     io = ["--bags", "a", "b", "--out", "ck.pt", "--val-bags", "v", "--init", "i.pt", "--resume"]
-    args = train_module.parse_args(io + argv)
+    args = train_cli.parse_args(io + argv)
     assert args.train_config == old_train_config(old_train_parser().parse_args(argv))
     assert (args.bags, args.out, args.val_bags, args.init, args.resume) == \
         (["a", "b"], "ck.pt", ["v"], "i.pt", True)
@@ -169,20 +171,20 @@ def test_train_cli_refuses_what_train_refuses(capsys):
                           [["--steps", "5", "--batch-size", "0"], "argument --batch-size"],
                           [["--steps", "5", "--lr", "0"], "argument --lr: lr must be"]):
         with pytest.raises(SystemExit) as raised:
-            train_module.parse_args(io + argv)
+            train_cli.parse_args(io + argv)
         assert raised.value.code == 2
         assert message in capsys.readouterr().err
 
 
 def test_train_main_passes_the_config(monkeypatch):
     calls = []
-    monkeypatch.setattr(train_module, "train", lambda *a, **k: calls.append((a, k)))
-    assert train_module.main(["--bags", "a", "--out", "o.pt", "--steps", "4", "--lr", "2e-4",
-                              "--val-bags", "v", "--config", "cpu"]) == 0
+    monkeypatch.setattr(train_cli, "train", lambda *a, **k: calls.append((a, k)))
+    assert train_cli.main(["--bags", "a", "--out", "o.pt", "--steps", "4", "--lr", "2e-4",
+                           "--val-bags", "v", "--config", "cpu"]) == 0
     (positional, keywords), = calls
     assert positional == ("cpu", ["a"], "o.pt", TrainConfig(steps=4, lr=2e-4))
     assert keywords == {"init": None, "init_changes": {}, "init_fresh": (), "resume": False,
-                        "val_bags": ["v"]}
+                        "val_bags": ["v"], "policy_class": DifNavPolicy, "prepare_records": None}
 
 
 def old_rounds_train_flags(argv):

@@ -1,6 +1,5 @@
 """The training-speed work computes what the previous implementation computed: the same loss and
-gradients on a fixed seed, the same AdamW/EMA updates, the same bundled-checkpoint outputs; and
-the opt-in detach_history_panoramas changes only the gradient."""
+gradients on a fixed seed, the same AdamW/EMA updates, the same bundled-checkpoint outputs."""
 
 from dataclasses import replace
 
@@ -125,49 +124,3 @@ def test_keep_freed_memory_applies_on_glibc():
     if platform.libc_ver()[0] == "glibc":
         assert applied
     assert torch.ones(1000, 1000).sum() == 1e6  # the heap still works
-
-
-def test_detach_history_panoramas_changes_only_the_gradient():
-    base = bundled_policy(dropout=0.0)
-    detached = bundled_policy(dropout=0.0, detach_history_panoramas=True)
-    detached.load_state_dict(base.state_dict())
-    batch = batch_of(base, partial_history=True)
-    loss, grads = loss_and_grads(base, batch)
-    d_loss, d_grads = loss_and_grads(detached, batch)
-    torch.testing.assert_close(d_loss, loss)
-    for name in grads:  # everything after the panoramas sees the same values and gradients
-        if name.startswith(("action_head.", "distance_head.", "state_encoder.cross_layers.")):
-            # up to float32 summation order, which differs by CPU: 1e-5 of the tensor's largest entry
-            scale = float(grads[name].abs().max())
-            torch.testing.assert_close(d_grads[name], grads[name], rtol=1e-4, atol=1e-5 * scale + 1e-9, msg=name)
-    cnn = "state_encoder.depth_cnn.net.0.weight"
-    assert not torch.allclose(d_grads[cnn], grads[cnn])  # the past panoramas no longer train the CNN
-
-    # The depth CNN's gradient is exactly the current panoramas' share of the default one.
-    full = batch_of(base)
-    out_grads = {}
-
-    def capture(policy, key):
-        def hook(module, args, out):
-            if out.requires_grad:
-                out.register_hook(lambda g: out_grads.setdefault(key, g.clone()))
-        return policy.state_encoder.depth_cnn.register_forward_hook(hook)
-
-    for policy, key in ((base, "base"), (detached, "detached")):
-        handle = capture(policy, key)
-        loss_and_grads(policy, full)
-        handle.remove()
-    b, slots, v = full["pano_rgb"].shape[:3]
-    current_share = out_grads["base"].view(b, slots, v, -1)[:, 0].reshape(b * v, -1)
-    torch.testing.assert_close(out_grads["detached"], current_share, rtol=1e-3, atol=1e-8)
-
-    # Acting computes no gradient: the same outputs either way; no past point at all works too.
-    detached.eval()
-    base.eval()
-    with torch.no_grad():
-        torch.testing.assert_close(detached.state(batch), base.state(batch), rtol=0, atol=0)
-    detached.train()
-    first = batch_of(base, partial_history=True)
-    first["history_mask"][:] = False
-    detached.compute_loss(first, generator=torch.Generator().manual_seed(0))["loss"].backward()
-

@@ -8,7 +8,6 @@ import argparse
 import json
 import os
 import shutil
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -18,18 +17,22 @@ from difnav_sim.observation import ObservationSpec
 from difnav_sim.tasks.env import VLNCEEnv
 
 from ..agent import NavigatorAgent
-from ..checkpoint import load_checkpoint
+from ..checkpoint import CheckpointError, load_checkpoint
 from ..episodes import select_episodes
 from ..evaluation import report
 from ..evaluation.evaluate import plot_runs
 from ..evaluation.in_process import InProcessRollout, RolloutOptions, _row, stop_trace, write_bag
 from ..graph.runner import EpisodeRun
+from ..model.policy import DifNavPolicy
 from ..resources import default_checkpoint_path
 
 
-def main(argv=None) -> int:
-    """`python -m difnav_policy.cli.in_process eval|collect`: see the module docstring."""
-    parser = argparse.ArgumentParser(prog="python -m difnav_policy.cli.in_process")
+def main(argv=None, *, prog: str = "python -m difnav_policy.cli.in_process", policy_class: type = DifNavPolicy,
+         agent_class: type = NavigatorAgent, rollout_class: type = InProcessRollout) -> int:
+    """`python -m difnav_policy.cli.in_process eval|collect`: see the module docstring.
+    policy_class, agent_class and rollout_class: what loads and runs the checkpoint (the research
+    tools pass their subclasses)."""
+    parser = argparse.ArgumentParser(prog=prog)
     parser.add_argument("command", choices=("eval", "collect"))
     parser.add_argument("--checkpoint", type=Path, default=None,
                         help="policy checkpoint (eval: default the bundled one; collect: none = expert only)")
@@ -50,7 +53,7 @@ def main(argv=None) -> int:
     parser.add_argument("--never-stop", action="store_true")
     parser.add_argument("--trace", action="store_true",
                         help="eval: write stop_traces.json, every decision's stop signals and true distance "
-                             "(with --never-stop, the input of evaluation.stop_rules)")
+                             "(with --never-stop, the input of the stop-rule replays in research/)")
     parser.add_argument("--stop-threshold", type=float, default=None,
                         help="replace the checkpoint's stop_threshold (normalised predicted distance; "
                              "tune it on a held-out part of train, never on val_seen)")
@@ -69,18 +72,16 @@ def main(argv=None) -> int:
         checkpoint = default_checkpoint_path()
     agent, spec = None, ObservationSpec(height=args.width or 64, width=args.width or 64)
     if checkpoint is not None:
-        policy, _ = load_checkpoint(checkpoint)
+        try:
+            policy, _ = load_checkpoint(checkpoint, policy_class=policy_class)
+        except CheckpointError as error:
+            parser.error(str(error))
         if args.stop_threshold is not None:
-            if policy.config.stop_signal != "distance_head":
-                parser.error(f"--stop-threshold sets the distance head's threshold; this checkpoint stops on "
-                             f"its goal head (stop_signal '{policy.config.stop_signal}', goal_stop_m "
-                             f"{policy.config.goal_stop_m})")
-            if policy.config.stop_mode != "distance" or not 0.0 < args.stop_threshold < 1.0:
-                parser.error("--stop-threshold needs a checkpoint with stop_mode 'distance' and a value "
-                             f"in (0, 1), got {args.stop_threshold} for stop_mode '{policy.config.stop_mode}'")
-            policy.config = replace(policy.config, stop_threshold=args.stop_threshold)
-            policy.distance_head.threshold = args.stop_threshold
-        agent = NavigatorAgent(policy, num_samples=args.num_samples, seed=args.seed)
+            try:
+                policy.set_stop_threshold(args.stop_threshold)
+            except ValueError as error:
+                parser.error(f"--stop-threshold: {error}")
+        agent = agent_class(policy, num_samples=args.num_samples, seed=args.seed)
         # the checkpoint's observation, as the ROS evaluation renders it; --width: square views
         spec = agent.observation if not args.width else agent.observation.replace(
             height=args.width, width=args.width)
@@ -111,7 +112,7 @@ def main(argv=None) -> int:
     env = VLNCEEnv(args.dataset, split=args.split, width=spec.width, height=spec.height,
                    num_views=spec.num_views, hfov=spec.hfov, max_depth=spec.max_depth,
                    max_steps=args.max_steps, seed=args.seed)
-    rollout = InProcessRollout(env, agent, options)
+    rollout = rollout_class(env, agent, options)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.resume:
         # rosbag2 writes metadata.yaml when a bag closes: a bag without it was cut off and runs again

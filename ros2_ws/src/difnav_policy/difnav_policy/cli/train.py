@@ -7,15 +7,16 @@ import logging
 from pathlib import Path
 from typing import Sequence
 
+from ..model.policy import DifNavPolicy
 from ..training.config import TRAINABLE_MODULES, TrainConfig, add_train_arguments, train_config_from_args
 from ..training.train import log, parse_config_changes, train
 
 
-def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+def build_parser(prog: str = "train") -> argparse.ArgumentParser:
     """The run's inputs and outputs here; the training settings are TrainConfig's flags
     (training.config.add_train_arguments), with TrainConfig's defaults and --epochs | --steps
-    required."""
-    p = argparse.ArgumentParser(prog="train", description="Train the DifNav policy from episode bags.")
+    required. A caller may add arguments before parse_args."""
+    p = argparse.ArgumentParser(prog=prog, description="Train the DifNav policy from episode bags.")
     p.add_argument("--bags", nargs="+", required=True, help="bag directories (searched recursively)")
     p.add_argument("--out", required=True, help="checkpoint to write (.pt)")
     p.add_argument("--config", default=None, help="cpu | paper | path.json (default cpu)")
@@ -31,6 +32,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                    help="held-out bag directories (e.g. val_seen expert demonstrations) measured "
                         "during training; learning curves in <out stem>.curves.png")
     add_train_arguments(p, TrainConfig())
+    return p
+
+
+def parse_args(argv: Sequence[str] | None, p: argparse.ArgumentParser | None = None) -> argparse.Namespace:
+    """The parsed and checked arguments (p: build_parser's parser, default a new one)."""
+    p = build_parser() if p is None else p
     args = p.parse_args(argv)
     try:
         args.train_config = train_config_from_args(args)
@@ -44,15 +51,19 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     return args
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def run(args: argparse.Namespace, policy_class: type = DifNavPolicy, prepare_records=None) -> int:
+    """Train as parse_args' arguments say; policy_class and prepare_records go to train()."""
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    args = parse_args(argv)
     if args.config is not None and (args.init or (args.resume and Path(args.out).exists())):
         log.warning("--config is ignored with --init/--resume: the checkpoint's config is used")
     train(args.config, args.bags, args.out, args.train_config, init=args.init,
           init_changes=args.init_changes, init_fresh=tuple(args.fresh), resume=args.resume,
-          val_bags=args.val_bags)
+          val_bags=args.val_bags, policy_class=policy_class, prepare_records=prepare_records)
     return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return run(parse_args(argv))
 
 
 if __name__ == "__main__":

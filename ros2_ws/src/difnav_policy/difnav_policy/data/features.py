@@ -237,14 +237,15 @@ class PolicySampleDataset(torch.utils.data.Dataset):
                    for j in s.history]
         d = decisions[s.decision]
         current = {k: v[None] for k, v in feats.decision(s.decision).items()} if panoramas else {}
-        return build_policy_batch(
+        batch = build_policy_batch(
             current, history, d.headings,
             {"tokens": feats.instr_tokens, "mask": feats.instr_mask},
             d.pose, s.path_distance, d.step, self.history_len,
             action=s.action, distance=s.distance, stop=s.stop, goal=record.goal,
-            landmark=None if record.landmark is None else record.landmark[s.decision],
-            stated_goal=record.stated_goal,
         )
+        for key, rows in record.inputs.items():  # inputs attached to the record (EpisodeRecord.inputs)
+            batch[key] = torch.as_tensor(np.asarray(rows[s.decision], dtype=np.float32)).reshape(1, -1)
+        return batch
 
     collate = staticmethod(collate_policy_batches)
 

@@ -56,7 +56,7 @@ class EpisodeRecord:
     complete: bool = False  # the writer closed the bag and marked it complete
     unpaired_decisions: int = 0  # decisions dropped because no panorama preceded them
     path: Path | None = None
-    # [decisions, 4] goal-landmark targets (data.landmarks.attach_landmarks); None until attached
-    landmark: np.ndarray | None = None
-    # [3] the point the instruction's stop clause names (data.landmarks.attach_stated_goals); None until attached
-    stated_goal: np.ndarray | None = None
+    # Per-decision policy inputs attached after reading, key -> [decisions, D] floats: the samples'
+    # batches carry each under its key (data.training_data's prepare_records attaches them; the
+    # bags do not hold them).
+    inputs: dict[str, np.ndarray] = field(default_factory=dict)

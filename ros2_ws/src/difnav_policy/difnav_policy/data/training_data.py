@@ -8,14 +8,13 @@ import logging
 import os
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import torch
 from torch import nn
 
 from .bags import list_episode_bags, read_episode_bag
 from .features import EpisodeFeatures, FeatureCache, PolicySampleDataset
-from .landmarks import attach_landmarks, attach_stated_goals
 from .records import EpisodeRecord
 from .samples import TrainingSample, build_samples
 
@@ -36,14 +35,14 @@ def load_training_data(policy, bag_dirs: Sequence[str | os.PathLike],
                        spacing: float | None = None,
                        feature_dtype: torch.dtype = torch.float32,
                        depth_cnn: nn.Module | None = None,
-                       scene_dirs: Sequence[str | os.PathLike] = ()) -> TrainingData:
+                       prepare_records: Callable[[object, list[EpisodeRecord]], None] | None = None) -> TrainingData:
     """Read every complete episode bag under bag_dirs, build samples and their frozen features
     (from the cache when present), held in feature_dtype (TrainConfig.feature_dtype). Episodes
     without a labelled decision are left out. depth_cnn: a frozen depth CNN that encodes each
-    episode's depth views as it is read (EpisodeFeatures.encode_depth). scene_dirs: the
-    datasets the bags were recorded in, for the goal landmark's targets, which only a
-    landmark-pointer goal head's loss reads (data.landmarks; without them the samples have none),
-    and for the point the instruction names, which the stated-goal control reads."""
+    episode's depth views as it is read (EpisodeFeatures.encode_depth). prepare_records:
+    called as prepare_records(policy, records) once every record is read, to attach per-decision
+    inputs (EpisodeRecord.inputs) that the bags do not hold; the package has none (the research
+    tools attach inputs from the scenes)."""
     cfg = policy.config
     cache = FeatureCache(policy, cache_dir)
     bags, records, features, samples = [], [], [], []
@@ -76,21 +75,7 @@ def load_training_data(policy, bag_dirs: Sequence[str | os.PathLike],
                          "bag with a labelled decision")
     log.info("%d samples from %d bags (feature cache %s: %d hits, %d computed)", len(samples),
              len(bags), cache.cache_dir, cache.hits, cache.misses)
-    if scene_dirs and reads_landmarks(policy):
-        attach_landmarks(records, scene_dirs)
-    if reads_stated_goal(policy):
-        attach_stated_goals(records, scene_dirs)
+    if prepare_records is not None:
+        prepare_records(policy, records)
     dataset = PolicySampleDataset(records, features, samples, cfg.effective_history_len)
     return TrainingData(bags, records, features, samples, dataset)
-
-
-def reads_landmarks(policy) -> bool:
-    """Whether the policy needs the goal landmark's rows (TrainConfig.scene_dirs): a landmark
-    pointer's targets, or the perfect-detector control's input."""
-    return (getattr(policy.goal_head, "target_key", None) == "landmark"
-            or policy.config.privileged_goal_point == "landmark_in_sight")  # implies privileged_goal
-
-
-def reads_stated_goal(policy) -> bool:
-    """Whether the policy's state reads the point the instruction names (TrainConfig.scene_dirs)."""
-    return policy.config.privileged_goal_point == "stated"  # implies privileged_goal (DifNavConfig.validate)

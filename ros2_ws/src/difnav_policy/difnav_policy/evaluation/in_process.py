@@ -36,7 +36,7 @@ class RolloutOptions:
     oracle_stop: bool = False  # stop exactly when the expert says stop
     never_stop: bool = False  # ignore the policy's stop decisions
     record: bool = False  # keep images and labels for an episode bag
-    trace: bool = False  # keep every decision's stop signals and true distance (stop_rules.py)
+    trace: bool = False  # keep every decision's stop signals and true distance (stop-rule replays)
     seed: int = 0
 
 
@@ -67,50 +67,24 @@ class InProcessRollout:
             raise ValueError("without an agent only the expert can act: alpha must be 1")
         self.mixer = DaggerMixer(self.options.alpha, seed=self.options.seed)
         self.rng = np.random.default_rng(self.options.seed + 1)
-        self._visibility = None  # (scene id, LandmarkVisibility) of the last episode's scene
 
-    def _landmark_sight(self, episode):
-        """The named landmark's sight for a perfect-detector control only (None otherwise)."""
-        if self.agent.config.privileged_goal_point != "landmark_in_sight":  # implies privileged_goal
-            return None
-        from difnav_sim.tasks.landmarks import LandmarkVisibility
+    def start_agent(self, episode, seed: int) -> None:
+        """Start the agent's episode (a subclass may give the agent more of the episode)."""
+        self.agent.reset(episode.instruction, seed=seed)
 
-        from ..data.landmarks import LandmarkSight
-
-        scene = self.env.scene
-        if scene is None or scene.annotations is None:
-            raise ValueError(f"episode {episode.episode_id}: its scene has no annotations, so the "
-                             "perfect-landmark-detector control cannot run it")
-        if self._visibility is None or self._visibility[0] != episode.scene_id:
-            self._visibility = (episode.scene_id, LandmarkVisibility(scene.mesh))
-        return LandmarkSight(scene, episode.goal_position, self._visibility[1])
-
-    def _stated_goal(self, episode):
-        """The point the episode's instruction names, for a stated-goal control only (None otherwise)."""
-        if self.agent.config.privileged_goal_point != "stated":
-            return None
-        from difnav_sim.tasks.landmarks import stated_goal
-
-        scene = self.env.scene
-        point = stated_goal(None if scene is None else scene.annotations, episode.goal_position)
-        if point is None:
-            raise ValueError(f"episode {episode.episode_id}: its instruction names no annotated place, "
-                             "so the stated-goal control cannot run it")
-        return point
+    def agent_decision(self, frame, pose):
+        """The agent's Decision on this observation."""
+        return self.agent.decide(frame.rgb, frame.depth, frame.headings, pose)
 
     def run(self, episode_id: str) -> EpisodeOutcome:
         env, opts = self.env, self.options
         began = time.perf_counter()
         observation = env.reset(episode_id)
         episode = env.episode
-        sight = None
         if self.agent is not None:
             # one sampler seed per episode: an episode's decisions do not depend on the episodes
             # before it (subsets reproduce, and a stop-rule replay matches a normal run)
-            self.agent.reset(episode.instruction, goal=np.asarray(episode.goal_position, dtype=np.float64),
-                             seed=episode_seed(opts.seed, episode.instruction),
-                             stated_goal=self._stated_goal(episode))
-            sight = self._landmark_sight(episode)
+            self.start_agent(episode, episode_seed(opts.seed, episode.instruction))
         record = EpisodeRecord(
             episode_id=str(episode.episode_id), scene_id=episode.scene_id,
             trajectory_id=str(episode.trajectory_id), scene_category=episode.scene_category,
@@ -129,8 +103,7 @@ class InProcessRollout:
                 answer, expert = None, None
             policy, heading, decision = expert, math.nan, None
             if self.agent is not None:
-                decision = self.agent.decide(frame.rgb, frame.depth, frame.headings, pose,
-                                             landmark=None if sight is None else sight.row(pose))
+                decision = self.agent_decision(frame, pose)
                 stop = decision.stop
                 if opts.never_stop:
                     stop = False

@@ -225,8 +225,9 @@ class Study:
         spec = self.variant_spec(family, variant, config)
         if path.exists():
             result = json.loads(path.read_text())
-            # Config fields added since the result was written take their defaults.
-            result["spec"]["config"] = DifNavConfig.from_dict(result["spec"]["config"]).to_dict()
+            # Config fields added since the result was written take their defaults; fields
+            # removed since are mapped by the legacy-key shim (DifNavConfig.from_stored).
+            result["spec"]["config"] = DifNavConfig.from_stored(result["spec"]["config"]).to_dict()
             if result["spec"] != spec:
                 raise ValueError(f"{path} was made with other settings (config, data, steps or "
                                  "evaluation) than this run; use another --out or remove it")

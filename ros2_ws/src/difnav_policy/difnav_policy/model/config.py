@@ -15,21 +15,20 @@ RGB_ENCODERS = ("efficientnet_lite0", "clip")
 DEPTH_ENCODERS = ("cnn", "resnet50")
 HISTORY_FORMS = ("latest", "sparse", "current_only")
 ACTION_HEADS = ("diffusion", "regression", "discrete")
-STOP_MODES = ("distance", "classification", "weighted_classification", "within_radius")
+STOP_MODES = ("distance", "classification", "weighted_classification")
 SAMPLE_SELECTIONS = ("medoid", "first", "random")
 SCHEDULERS = ("ddpm", "ddim")
 RGB_NORMALISATIONS = ("efficientnet_lite", "imagenet")
-GOAL_HEAD_KINDS = ("mlp", "view_pointer", "landmark_pointer")
-PRIVILEGED_GOAL_POINTS = ("goal", "stated", "landmark_in_sight")
-STOP_SIGNALS = ("distance_head", "goal_head")
-# Removed field that older checkpoints still store, always as {}; from_dict drops it.
-LEGACY_EMPTY_KEY = "extra"
 
 
 @dataclass
 class DifNavConfig:
     """Everything that defines a DifNav policy; a checkpoint stores it (to_dict) and rebuilds the
-    policy from it (from_dict). Lengths are metres, angles degrees, sizes pixels.
+    policy from it (from_dict). Lengths are metres, angles degrees, sizes pixels. It holds the
+    paper's fields, the baselines' (the regression and discrete action heads, the stop modes of
+    the stop ablation) and the levers the bundled checkpoints use, each marked "Not in the paper"
+    (panorama_instruction_attention, episode_progress, stop_encoder, goal_auxiliary_weight,
+    goal_mlp).
 
     Args:
         num_views: Views per panorama. The agent rejects a panorama with another count; the
@@ -65,11 +64,12 @@ class DifNavConfig:
         panorama_layers: Transformer layers over the views of one panorama.
         cross_modal_layers: Layers of trajectory-to-instruction cross-attention followed by
             self-attention over [panorama; trajectory].
-        panorama_instruction_attention: Not in the paper: in every cross-modal layer the
-            panorama's view tokens also cross-attend to the instruction (as the trajectory tokens
-            do) before the self-attention, so each view can compare itself with the words (the
-            views' features tell the objects apart; the paper's views meet the instruction only
-            through the trajectory tokens). Default off: the paper's layers.
+        panorama_instruction_attention: Not in the paper; the bundled checkpoint uses it: in
+            every cross-modal layer the panorama's view tokens also cross-attend to the
+            instruction (as the trajectory tokens do) before the self-attention, so each view can
+            compare itself with the words (the views' features tell the objects apart; the
+            paper's views meet the instruction only through the trajectory tokens). Default off:
+            the paper's layers.
         dropout: Dropout probability in the transformer layers and on the panorama and
             instruction embeddings (training only).
         history_len: Past decision points in the trajectory tokens (paper: 3).
@@ -79,32 +79,10 @@ class DifNavConfig:
         sparse_stride: Stride, in decisions, of history_form "sparse" (paper: every fourth).
         max_step_embedding: Size of the embedding table of "decisions since this point"; larger
             counts share the last entry.
-        episode_progress: Not in the paper: add the episode's progress (decisions / 75, path
-            length / 30 m so far) to the current trajectory token. The paper's state sees only the
-            last history_len points, so its distance head must judge from the images alone how far
-            along the instruction it is.
-        privileged_goal: Diagnosis only, not DifNav: add the goal vector in the agent frame
-            (forward, left, distance; each / 10 m) to the current trajectory token: a point-goal
-            policy that separates control from language grounding (a point-goal policy that fails
-            points at the motion, the labels or the training, not language). Such a checkpoint
-            needs the episode's goal, so only in-process evaluation can run it.
-        privileged_goal_point: Which point privileged_goal gives. "goal": the episode's goal (the
-            point-goal control). "stated": the point the instruction's stop clause names, as
-            precisely as its words say it (the named object's box centre or the doorway's centre,
-            else the centre of the goal's room; difnav_sim.tasks.landmarks.stated_goal): the
-            words grounded perfectly in the map, so the control measures what the words
-            themselves allow. "landmark_in_sight": the named object or doorway (forward, left,
-            distance to it, 1) only while it is in the camera's line of sight, else zeros, and
-            nothing for a clause that names only a room: a perfect detector of the named thing,
-            the input a landmark detector could give. Both need the dataset folders for training
-            (TrainConfig.scene_dirs).
-        detach_history_panoramas: Training speed, not in the paper: encode the past panoramas
-            (depth CNN and panorama transformer) without gradient, so their trajectory tokens are
-            constants of the backward pass and only the current panorama trains the panorama
-            encoders. About 1.25x more training samples/s at the bundled sizes on CPU (the past
-            panoramas are 3/4 of the panorama work; their forward, dropout included, remains); the
-            cost: the encoders never learn what makes a past view useful as history. Acting
-            computes no gradient, so it runs exactly as without the flag.
+        episode_progress: Not in the paper; the bundled checkpoint uses it: add the episode's
+            progress (decisions / 75, path length / 30 m so far) to the current trajectory token.
+            The paper's state sees only the last history_len points, so its distance head must
+            judge from the images alone how far along the instruction it is.
         action_head: "diffusion" (DifNav), "regression" (MLP to the waypoint, MSE) or "discrete"
             (the CMA-style STOP / FORWARD / TURN_LEFT / TURN_RIGHT classifier).
         horizon: Waypoints predicted per decision, each (dx forward, dy left) [m] in the agent
@@ -131,14 +109,11 @@ class DifNavConfig:
         forward_step_m: Forward step [m] of the discrete head's FORWARD (VLN-CE: 0.25).
         turn_angle_deg: Turn [deg] of the discrete head's TURN_LEFT / TURN_RIGHT (VLN-CE: 15);
             the expert waypoint's label is a turn when it lies more than half of it off the heading.
-        stop_mode: How the distance head decides to stop: "distance" (regress the normalised
-            distance to the goal, MSE; stop below stop_threshold), "classification" (BCE on the
-            expert's stop label; stop when p > stop_probability) or "weighted_classification"
-            (the same with pos_weight stop_pos_weight). "within_radius" (not in the paper): BCE on
-            "the goal is closer than stop_radius_m", the event the stop decides, so the head's
-            capacity goes to the boundary instead of to far distances that never stop; stop when
-            p > stop_probability. The discrete head stops by its own STOP action; the distance head
-            then only reports.
+        stop_mode: How the distance head decides to stop (the paper's stop ablation): "distance"
+            (regress the normalised distance to the goal, MSE; stop below stop_threshold),
+            "classification" (BCE on the expert's stop label; stop when p > stop_probability) or
+            "weighted_classification" (the same with pos_weight stop_pos_weight). The discrete
+            head stops by its own STOP action; the distance head then only reports.
         distance_norm_m: Distance normalisation [m]: the target is clip(geodesic distance /
             distance_norm_m, 0, 1), and predictions are reported as metres with it.
         stop_threshold: Stop when the predicted normalised distance is below it (stop_mode
@@ -148,48 +123,31 @@ class DifNavConfig:
             modes).
         stop_pos_weight: BCE weight of the rare positive (stop) label in
             "weighted_classification".
-        stop_radius_m: Label radius [m] of "within_radius": positive when the geodesic distance
-            to the goal is below it. 2.0 leaves a metre of margin inside the 3 m success radius.
         distance_mlp: Hidden widths of the distance head's ReLU MLP from S_t to one logit.
-        stop_encoder: Not in the paper: the distance head reads its own state encoder (the same
-            architecture as the action head's, model/state_encoder.py) instead of the action
-            head's S_t. Session 8 measured why: a distance head re-fitted on the policy's own
-            states with S_t fixed predicted 4-5 m whatever the true distance (the state, trained
-            for the motion, does not carry the distance to the goal there). With its own encoder
-            the stop can be trained on such states without moving the motion. A warm start that
-            turns it on copies the state encoder's weights into it. Costs a second state-encoder
-            pass per decision. Default False.
+        stop_encoder: Not in the paper; the bundled checkpoint uses it: the distance head reads
+            its own state encoder (the same architecture as the action head's,
+            model/state_encoder.py) instead of the action head's S_t. Why: a distance head
+            re-fitted on the policy's own states with S_t fixed predicted 4-5 m whatever the true
+            distance (the state, trained for the motion, does not carry the distance to the goal
+            there). With its own encoder the stop can be trained on such states without moving
+            the motion (the bundled checkpoint keeps its BC model's stop in a frozen one). A warm
+            start that turns it on copies the state encoder's weights into it. Costs a second
+            state-encoder pass per decision. Default False.
         distance_loss_weight: lambda in L = L_action + lambda * L_distance.
-        goal_auxiliary_weight: Not in the paper: weight of an auxiliary training loss in which
-            an MLP on S_t (model/goal_head.py) predicts the goal's bearing and distance in the
-            agent frame. The goal is never an input, so the state can only meet it by grounding
-            the instruction; every sample carries this target, while the waypoint loss needs
-            the instruction only at first decisions and turns. 0 (default): no goal head, the
-            paper's model. Inference uses the head only as a stop (stop_signal "goal_head").
-        goal_mlp: Hidden widths of the goal head's ReLU MLP from S_t to (cos, sin, distance)
-            (per view for the view pointer).
-        stop_signal: Not in the paper: what decides the stop. "distance_head" (default, the
-            paper's): the distance head's score against stop_threshold / stop_probability.
-            "goal_head": the goal head's straight-line distance [m] below goal_stop_m (needs
-            goal_auxiliary_weight > 0); the distance head then only reports.
-        goal_stop_m: Stop radius [m] of stop_signal "goal_head".
-        stop_consecutive: The stop fires only after its signal has been below the threshold at
-            this many decisions in a row (1: at the first; the agent counts).
-        goal_stop_fallback: Not in the paper; with stop_signal "goal_head" and a landmark goal
-            head: the distance head's own stop also ends the episode while the goal head has not
-            yet placed the landmark within goal_seen_m (an instruction that names only a room,
-            a landmark not yet in sight; episode_stop.py). Default False.
-        goal_seen_m: The goal head's distance [m] below which the landmark counts as found, for
-            goal_stop_fallback. Default 9.0 (the head reports 10 m for "not in sight").
-        goal_head_kind: "mlp" (default): the goal head reads S_t alone. "view_pointer": it
-            chooses the view the goal lies in, each current view token attending to the
-            instruction, and reads the offset and distance from that view (model/goal_head.py).
-            "landmark_pointer": the same pointer aimed at the thing the instruction's last
-            clause names, or "not in sight"; trained on the batch key "landmark" (the dataset's
-            scenes give it: TrainConfig.scene_dirs), and its distance is the landmark's.
-        goal_head_view_features: Pointer heads only: each view's query also reads that view's
-            frozen RGB features through the head's own projection, not only the view token the
-            encoder shaped for the waypoint. Default False.
+        goal_auxiliary_weight: Not in the paper; the bundled checkpoint uses 0.5: weight of an
+            auxiliary training loss in which an MLP on S_t (model/goal_head.py) predicts the
+            goal's bearing and distance in the agent frame. The goal is never an input, so the
+            state can only meet it by grounding the instruction; every sample carries this
+            target, while the waypoint loss needs the instruction only at first decisions and
+            turns. 0 (default): no goal head, the paper's model. At inference the head only
+            reports its distance (Decision.goal_distance_m, evaluation traces); the stop is the
+            distance head's.
+        goal_mlp: Hidden widths of the goal head's ReLU MLP from S_t to (cos, sin, distance).
+
+    The experiment-only levers and the diagnosis controls (inputs a robot does not have, such
+    as the episode's goal) are not here: they live in research/ (research.extension's
+    ResearchConfig, a subclass), and a checkpoint that uses one loads only there
+    (difnav_policy.legacy_config maps the keys older checkpoints store).
     """
 
     # Observation (what a checkpoint expects from the simulator or robot).
@@ -227,9 +185,6 @@ class DifNavConfig:
     sparse_stride: int = 4
     max_step_embedding: int = 100
     episode_progress: bool = False
-    privileged_goal: bool = False
-    privileged_goal_point: str = "goal"
-    detach_history_panoramas: bool = False
 
     # Action head.
     action_head: str = "diffusion"
@@ -254,21 +209,13 @@ class DifNavConfig:
     stop_threshold: float = 0.15
     stop_probability: float = 0.5
     stop_pos_weight: float = 10.0
-    stop_radius_m: float = 2.0
     distance_mlp: tuple[int, ...] = (64, 16)
     distance_loss_weight: float = 1e-4
     stop_encoder: bool = False
 
-    # Auxiliary goal head, and the stop that may read it (not in the paper).
+    # Auxiliary goal head (not in the paper).
     goal_auxiliary_weight: float = 0.0
     goal_mlp: tuple[int, ...] = (64,)
-    goal_head_kind: str = "mlp"
-    goal_head_view_features: bool = False
-    stop_signal: str = "distance_head"
-    goal_stop_m: float = 2.0
-    stop_consecutive: int = 1
-    goal_stop_fallback: bool = False
-    goal_seen_m: float = 9.0
 
     def __post_init__(self) -> None:
         self.rgb_hw = tuple(int(x) for x in self.rgb_hw)
@@ -279,8 +226,10 @@ class DifNavConfig:
         self.goal_mlp = tuple(int(x) for x in self.goal_mlp)
         self.validate()
 
-    def validate(self) -> None:
-        choices = {
+    @classmethod
+    def choices(cls) -> dict[str, tuple[str, ...]]:
+        """The allowed values of every field that names a choice."""
+        return {
             "rgb_encoder": RGB_ENCODERS,
             "depth_encoder": DEPTH_ENCODERS,
             "history_form": HISTORY_FORMS,
@@ -289,16 +238,16 @@ class DifNavConfig:
             "sample_selection": SAMPLE_SELECTIONS,
             "scheduler": SCHEDULERS,
             "rgb_normalisation": RGB_NORMALISATIONS,
-            "goal_head_kind": GOAL_HEAD_KINDS,
-            "stop_signal": STOP_SIGNALS,
-            "privileged_goal_point": PRIVILEGED_GOAL_POINTS,
         }
-        for name, allowed in choices.items():
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    def validate(self) -> None:
+        for name, allowed in self.choices().items():
             if getattr(self, name) not in allowed:
                 raise ValueError(f"config {name} must be one of {allowed}, got {getattr(self, name)!r}")
-        if self.privileged_goal_point != "goal" and not self.privileged_goal:
-            raise ValueError(f"privileged_goal_point {self.privileged_goal_point!r} chooses the point of "
-                             "privileged_goal: set privileged_goal too")
         if self.hidden_size % self.num_heads:
             raise ValueError(f"hidden_size {self.hidden_size} is not divisible by num_heads {self.num_heads}")
         for name in ("num_views", "horizon", "num_samples", "num_train_timesteps", "num_inference_steps",
@@ -320,20 +269,8 @@ class DifNavConfig:
             raise ValueError(f"the discrete action head takes one action per decision; horizon must be 1, got {self.horizon}")
         if self.max_depth <= 0 or self.distance_norm_m <= 0:
             raise ValueError("max_depth and distance_norm_m must be > 0")
-        if not (self.stop_radius_m > 0 and math.isfinite(self.stop_radius_m)):
-            raise ValueError(f"stop_radius_m must be a finite number > 0, got {self.stop_radius_m}")
         if not (self.goal_auxiliary_weight >= 0 and math.isfinite(self.goal_auxiliary_weight)):
             raise ValueError(f"goal_auxiliary_weight must be a finite number >= 0, got {self.goal_auxiliary_weight}")
-        if self.stop_signal == "goal_head" and self.goal_auxiliary_weight <= 0:
-            raise ValueError("stop_signal 'goal_head' needs a goal head (goal_auxiliary_weight > 0)")
-        if self.goal_stop_fallback and self.stop_signal != "goal_head":
-            raise ValueError("goal_stop_fallback falls back from the goal head's stop to the distance head's: "
-                             "it needs stop_signal 'goal_head'")
-        if not (self.goal_seen_m > 0 and math.isfinite(self.goal_seen_m)):
-            raise ValueError(f"goal_seen_m must be a finite number > 0, got {self.goal_seen_m}")
-        if not (self.goal_stop_m > 0 and math.isfinite(self.goal_stop_m)) or self.stop_consecutive < 1:
-            raise ValueError(f"goal_stop_m must be a finite number > 0 and stop_consecutive >= 1, got "
-                             f"{self.goal_stop_m}, {self.stop_consecutive}")
         if self.history_len < 0:
             raise ValueError(f"history_len must be >= 0, got {self.history_len}")
         if self.rgb_encoder == "clip" and not self.clip_weights:
@@ -372,28 +309,32 @@ class DifNavConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "DifNavConfig":
-        """The config of to_dict's output. Unknown keys are an error, except the empty "extra"
-        of checkpoints and results written before that never-read field was removed."""
-        data = dict(data)
-        if LEGACY_EMPTY_KEY in data:
-            legacy = data.pop(LEGACY_EMPTY_KEY)
-            if legacy != {}:
-                raise ValueError(f"DifNavConfig key {LEGACY_EMPTY_KEY!r} was removed (it was never read); "
-                                 f"only an empty one is accepted from old files, got {legacy!r}")
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
+        """The config of to_dict's output; unknown keys are an error. A stored config (a
+        checkpoint's, a results file's, a JSON config file) may carry keys of older versions:
+        read it with from_stored."""
+        unknown = sorted(set(data) - set(cls.field_names()))
         if unknown:
-            raise ValueError(f"unknown DifNavConfig keys: {unknown}")
+            raise ValueError(f"unknown {cls.__name__} keys: {unknown}")
         return cls(**data)
 
+    @classmethod
+    def from_stored(cls, data: dict[str, Any]) -> "DifNavConfig":
+        """The config of a stored dict of any version this project has written: the legacy
+        keys are mapped first (legacy_config.upgrade_config: removed keys at their neutral
+        value are dropped, a key whose value needs a lever outside this class is refused)."""
+        from ..legacy_config import upgrade_config
 
-def load_config(spec: "str | os.PathLike | DifNavConfig") -> DifNavConfig:
-    """A preset name ('cpu', 'paper'), a JSON file of DifNavConfig fields, or a config."""
+        return cls.from_dict(upgrade_config(data, cls))
+
+
+def load_config(spec: "str | os.PathLike | DifNavConfig", config_class: type = DifNavConfig) -> DifNavConfig:
+    """A preset name ('cpu', 'paper'), a JSON file of config fields (read with from_stored), or a
+    config, as a config_class (DifNavConfig or a subclass)."""
     if isinstance(spec, DifNavConfig):
         return spec
     if str(spec) in ("cpu", "paper"):
-        return DifNavConfig.preset(str(spec))
+        return config_class.preset(str(spec))
     path = Path(spec)
     if not path.is_file():
         raise ValueError(f"--config {spec!r}: neither a preset ('cpu', 'paper') nor a JSON file")
-    return DifNavConfig.from_dict(json.loads(path.read_text()))
+    return config_class.from_stored(json.loads(path.read_text()))

@@ -4,8 +4,7 @@ stop_mode "distance" (DifNav's default): an MLP on S_t outputs a logit whose sig
 normalised distance to the goal, target clip(d / distance_norm_m, 0, 1), loss MSE; the agent stops
 when the prediction < stop_threshold. "classification": the same MLP gives the logit of the
 expert's stop label (BCE), stop when p > stop_probability; "weighted_classification": BCE with
-pos_weight stop_pos_weight for the rare stop label; "within_radius" (not in the paper): BCE on
-"the goal is closer than stop_radius_m", stop when p > stop_probability. For a single stop rule in every mode, the
+pos_weight stop_pos_weight for the rare stop label. For a single stop rule in every mode, the
 stop score is the normalised distance, or 1 - p for the classification modes, and the agent
 stops when stop_score < threshold.
 """
@@ -34,7 +33,6 @@ class DistanceHead(nn.Module):
         self.mode = config.stop_mode
         self.distance_norm_m = config.distance_norm_m
         self.pos_weight = config.stop_pos_weight
-        self.radius_m = config.stop_radius_m
         self.net = mlp((config.hidden_size, *config.distance_mlp, 1))
         self.threshold = config.stop_threshold if self.mode == "distance" else 1.0 - config.stop_probability
 
@@ -46,8 +44,6 @@ class DistanceHead(nn.Module):
         if self.mode == "distance":
             target = (distance_m.float() / self.distance_norm_m).clamp(0.0, 1.0)
             return F.mse_loss(torch.sigmoid(logit), target)
-        if self.mode == "within_radius":
-            return F.binary_cross_entropy_with_logits(logit, (distance_m.float() < self.radius_m).float())
         pos_weight = None
         if self.mode == "weighted_classification":
             pos_weight = torch.tensor(self.pos_weight, device=logit.device)

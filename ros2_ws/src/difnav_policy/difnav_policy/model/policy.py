@@ -5,11 +5,16 @@ The trainable part works on frozen features, so a trainer can encode each panora
 instruction once (encode_panorama_frozen / encode_instruction_frozen) and cache the results.
 Frozen encoders are built on first use and are not part of the module's state_dict: they are
 rebuilt from their wheels (or configured local files).
+
+A subclass extends the policy through its class attributes (config_class, state_encoder_class,
+distance_head_class, output_class) and methods (build_goal_head, stop_decision,
+set_stop_threshold); research/ does so for its experiment levers, and this module has no branch
+for them.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 import torch.nn as nn
@@ -26,7 +31,7 @@ from .encoders import (
     preprocess_depth,
 )
 from ..history import GOAL_SCALE_M
-from .goal_head import build_goal_head
+from .goal_head import GoalHead
 from .regression_head import RegressionHead
 from .state_encoder import EncodedState, StateEncoder
 
@@ -41,16 +46,22 @@ class ActOutput:
     chosen: torch.Tensor  # [B, horizon, 2] the executed sample (config.sample_selection)
     predicted_distance: torch.Tensor  # [B] metres (NaN for the classification stop modes)
     stop: torch.Tensor  # [B] bool
-    stop_score: torch.Tensor  # [B] stop when stop_score < threshold (config.stop_signal's signal)
+    stop_score: torch.Tensor  # [B] stop when stop_score < threshold (the distance head's score)
     threshold: float
     turn: torch.Tensor | None = None  # [B] heading change [rad] (discrete head; None: face the waypoint)
     goal_distance: torch.Tensor | None = None  # [B] the goal head's distance [m] (None without one)
-    distance_head_stop: torch.Tensor | None = None  # [B] bool: the distance head's own stop, whatever the stop signal
 
 
 class DifNavPolicy(nn.Module):
+    config_class = DifNavConfig  # the config a checkpoint of this policy is read into
+    state_encoder_class = StateEncoder
+    distance_head_class = DistanceHead
+    output_class = ActOutput
+
     def __init__(self, config: DifNavConfig):
         super().__init__()
+        if type(config) is not self.config_class:  # a subclass's levers would be ignored silently
+            raise TypeError(f"{type(self).__name__} needs a {self.config_class.__name__}, got {type(config).__name__}")
         config.validate()
         self.config = config
         self.__dict__["_frozen"] = {}
@@ -61,7 +72,7 @@ class DifNavPolicy(nn.Module):
         depth_dim = None
         if config.depth_encoder == "resnet50":
             depth_dim = self._frozen_encoder("depth").out_dim
-        self.state_encoder = StateEncoder(config, rgb_dim, depth_dim)
+        self.state_encoder = self.state_encoder_class(config, rgb_dim, depth_dim)
         if config.action_head == "diffusion":
             self.action_head = DiffusionHead.from_config(config)
         elif config.action_head == "discrete":
@@ -69,14 +80,19 @@ class DifNavPolicy(nn.Module):
                                                   config.forward_step_m, config.turn_angle_deg)
         else:
             self.action_head = RegressionHead(config.hidden_size, config.horizon, 2, config.regression_hidden)
-        self.distance_head = DistanceHead(config)
+        self.distance_head = self.distance_head_class(config)
         # Not in the paper (config.stop_encoder): the distance head's own state encoder.
-        self.stop_encoder = StateEncoder(config, rgb_dim, depth_dim) if config.stop_encoder else None
+        self.stop_encoder = self.state_encoder_class(config, rgb_dim, depth_dim) if config.stop_encoder else None
         # Training-only auxiliary head; absent (and so not in the state_dict) at weight 0.
-        self.goal_head = build_goal_head(config, rgb_dim)
+        self.goal_head = self.build_goal_head(config, rgb_dim)
         spacing = 1.1 * config.waypoint_spacing
         self.register_buffer("action_min", torch.full((config.horizon, 2), -spacing))
         self.register_buffer("action_max", torch.full((config.horizon, 2), spacing))
+
+    def build_goal_head(self, config: DifNavConfig, rgb_dim: int) -> nn.Module | None:
+        """The config's goal head: None at goal_auxiliary_weight 0 (the paper's model), else an
+        MLP on S_t. rgb_dim: the frozen RGB features' width (for a subclass's heads)."""
+        return GoalHead(config) if config.goal_auxiliary_weight > 0 else None
 
     # ----- frozen encoders -------------------------------------------------------------
     @property
@@ -207,8 +223,8 @@ class DifNavPolicy(nn.Module):
         if self.goal_head is not None:
             key = self.goal_head.target_key
             if key not in batch:
-                raise ValueError(f"goal_auxiliary_weight > 0 with goal_head_kind {self.config.goal_head_kind!r} "
-                                 f"needs the batch's {key!r} (from {self.goal_head.target_source})")
+                raise ValueError(f"goal_auxiliary_weight > 0: the goal head needs the batch's {key!r} "
+                                 f"(from {self.goal_head.target_source})")
             goal_loss = self.goal_head.loss(encoded, batch[key])
             loss = loss + self.config.goal_auxiliary_weight * goal_loss
             out["goal"] = goal_loss.detach()
@@ -229,25 +245,27 @@ class DifNavPolicy(nn.Module):
             samples = self.unnormalise_action(samples_norm)
             idx = select_sample(samples, self.config.sample_selection, generator=generator)
             chosen = samples[torch.arange(samples.shape[0], device=samples.device), idx]
-            metres, score, stop, threshold, goal_distance, head_stop = self.stop_decision(batch, encoded)
+            decision = self.stop_decision(batch, encoded)
         finally:
             self.train(was_training)
-        return ActOutput(samples, chosen, metres, stop, score, threshold, goal_distance=goal_distance,
-                         distance_head_stop=head_stop)
+        return self.output_class(samples, chosen, **decision)
 
-    def stop_decision(self, batch: dict[str, torch.Tensor], encoded: EncodedState):
-        """(distance head's metres [B], stop score [B], stop [B] bool, threshold, goal head's
-        distance [B] or None, the distance head's own stop [B] bool) of one decision, by
-        config.stop_signal; over decisions (stop_consecutive, goal_stop_fallback) the agent's
-        EpisodeStop decides."""
-        metres, score, head_stop = self.distance_head.decide(self.stop_logit(batch, encoded.state))
-        stop = head_stop
-        threshold = float(self.distance_head.threshold)
-        goal_distance = self.goal_distance(encoded)
-        if self.config.stop_signal == "goal_head":
-            score, threshold = goal_distance, float(self.config.goal_stop_m)
-            stop = score < threshold
-        return metres, score, stop, threshold, goal_distance, head_stop
+    def stop_decision(self, batch: dict[str, torch.Tensor], encoded: EncodedState) -> dict:
+        """The stop fields of one decision's output_class: the distance head's metres
+        (predicted_distance [B]), its stop score and stop [B] against its threshold, and the goal
+        head's distance [B] (None without one)."""
+        metres, score, stop = self.distance_head.decide(self.stop_logit(batch, encoded.state))
+        return {"predicted_distance": metres, "stop_score": score, "stop": stop,
+                "threshold": float(self.distance_head.threshold), "goal_distance": self.goal_distance(encoded)}
+
+    def set_stop_threshold(self, threshold: float) -> None:
+        """Replace the stop threshold (a normalised predicted distance, stop_mode "distance"; e.g.
+        one chosen on a held-out part of train), in the config and the distance head."""
+        if self.config.stop_mode != "distance" or not 0.0 < threshold < 1.0:
+            raise ValueError(f"a stop threshold needs stop_mode 'distance' and a value in (0, 1), got "
+                             f"{threshold} for stop_mode '{self.config.stop_mode}'")
+        self.config = replace(self.config, stop_threshold=float(threshold))
+        self.distance_head.threshold = float(threshold)
 
     def goal_distance(self, encoded: EncodedState) -> torch.Tensor | None:
         """The auxiliary goal head's straight-line distance [m], reported for stop diagnosis."""
@@ -262,8 +280,8 @@ class DifNavPolicy(nn.Module):
         actions, offset, turn, margin = self.action_head.act(s)
         chosen = offset[:, None]
         metres, _, _ = self.distance_head.decide(self.stop_logit(batch, s))
-        return ActOutput(chosen[:, None].expand(-1, n, -1, -1).contiguous(), chosen, metres,
-                         actions == STOP, margin, 0.0, turn, self.goal_distance(encoded))
+        return self.output_class(chosen[:, None].expand(-1, n, -1, -1).contiguous(), chosen, metres,
+                                 actions == STOP, margin, 0.0, turn, self.goal_distance(encoded))
 
     def train(self, mode: bool = True) -> "DifNavPolicy":
         if mode and isinstance(self.action_head, DiffusionHead):

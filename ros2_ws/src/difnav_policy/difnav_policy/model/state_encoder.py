@@ -11,13 +11,11 @@ instruction reaches the state even without any history.
 Cross-modal layers: T cross-attends to W_hat, then self-attention over [O'_t; T].
 S_t = the output of the current point's trajectory token (after a final LayerNorm).
 With config.episode_progress (not in the paper) the current token also gets
-LN(W_p [decisions / 75, path / 30 m]) of the whole episode so far. With config.privileged_goal
-(a diagnosis control, not DifNav) it gets LN(W_g [goal forward, left, distance] / 10 m), of
-the episode's goal or, with privileged_goal_point "stated", of the point the instruction names;
-with "landmark_in_sight", LN(W_g [landmark forward, left, distance, 1]) while the named landmark
-is in sight and LN(W_g 0) otherwise.
-With config.detach_history_panoramas (training speed, not in the paper) the past panoramas are
-encoded without gradient during training.
+LN(W_p [decisions / 75, path / 30 m]) of the whole episode so far.
+
+Extension points (a subclass, e.g. research/'s, overrides them; the paper's encoder has no
+others): current_point_inputs (terms added to the current trajectory token) and
+pooled_panoramas (how the current and past panoramas are encoded).
 """
 
 from __future__ import annotations
@@ -27,7 +25,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn as nn
 
-from ..history import GOAL_DIM, HISTORY_GEOMETRY_DIM, LANDMARK_DIM, PROGRESS_DIM, STEP_SCALE
+from ..history import HISTORY_GEOMETRY_DIM, PROGRESS_DIM, STEP_SCALE
 from .config import DifNavConfig
 from .encoders import MINILM_DIM, DepthCNN
 
@@ -128,10 +126,6 @@ class StateEncoder(nn.Module):
         self.step_embedding = nn.Embedding(config.max_step_embedding, d)
         self.modality_embedding = nn.Embedding(2, d)
         self.progress_proj = LinearLN(PROGRESS_DIM, d) if config.episode_progress else None
-        # the batch key and width of the privileged point (history.build_policy_batch)
-        self.goal_key, self.goal_dim = {"goal": ("goal", GOAL_DIM), "stated": ("stated_goal", GOAL_DIM),
-                                        "landmark_in_sight": ("landmark", LANDMARK_DIM)}[config.privileged_goal_point]
-        self.goal_proj = LinearLN(self.goal_dim, d) if config.privileged_goal else None
         self.cross_layers = nn.ModuleList(CrossModalLayer(config) for _ in range(config.cross_modal_layers))
         self.out_norm = nn.LayerNorm(d)
 
@@ -174,19 +168,34 @@ class StateEncoder(nn.Module):
         if bool(valid.all()):
             return self.encode_panoramas(flat_rgb, flat_depth, heads).view(b, slots, v, -1)
         idx = valid.flatten().nonzero().squeeze(-1)
-        if idx.numel() == 0:  # no past point at all (detach_history_panoramas' past slots only)
+        if idx.numel() == 0:  # no valid slot at all (only past slots can be given without the current)
             return flat_rgb.new_zeros(b, slots, v, self.config.hidden_size)
         enc = self.encode_panoramas(flat_rgb[idx], flat_depth[idx], heads[idx])
         return enc.new_zeros(b * slots, *enc.shape[1:]).index_copy(0, idx, enc).view(b, slots, *enc.shape[1:])
 
-    def _panoramas_detached_history(self, rgb: torch.Tensor, depth: torch.Tensor, headings: torch.Tensor,
-                                    hist_mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """config.detach_history_panoramas: O'_t [B, V, D] with gradient, and Avg(O') [B, slots, D]
-        whose past entries are computed without gradient (zeros for missing past points)."""
-        pano_now = self.encode_panoramas(rgb[:, 0].float(), depth[:, 0].float(), headings)
-        with torch.no_grad():
-            past = self._panoramas(rgb[:, 1:], depth[:, 1:], headings, hist_mask).mean(dim=2)
-        return pano_now, torch.cat([pano_now.mean(dim=1, keepdim=True), past], dim=1)
+    def pooled_panoramas(self, rgb: torch.Tensor, depth: torch.Tensor, headings: torch.Tensor,
+                         hist_mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """O'_t [B, V, D] of the current panorama and Avg(O') [B, 1 + H, D] of the current and
+        past ones (zeros for missing past points)."""
+        valid = torch.cat([torch.ones_like(hist_mask[:, :1]), hist_mask], dim=1)
+        pano_all = self._panoramas(rgb, depth, headings, valid)
+        return pano_all[:, 0], pano_all.mean(dim=2)
+
+    @staticmethod
+    def current_input(batch: dict[str, torch.Tensor], key: str, b: int, dim: int, needed_by: str) -> torch.Tensor:
+        """batch[key] as float [b, dim], or a ValueError saying that `needed_by` needs it."""
+        value = batch.get(key)
+        if value is None or value.shape != (b, dim):
+            raise ValueError(f"{needed_by} needs {key} [{b}, {dim}], got "
+                             f"{None if value is None else tuple(value.shape)}")
+        return value.float()
+
+    def current_point_inputs(self, batch: dict[str, torch.Tensor], b: int) -> list[torch.Tensor]:
+        """Terms [B, D] added to the current trajectory token: the episode's progress
+        (config.episode_progress), else none."""
+        if self.progress_proj is None:
+            return []
+        return [self.progress_proj(self.current_input(batch, "progress", b, PROGRESS_DIM, "episode_progress"))]
 
     def forward(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         """S_t [B, D] from the feature batch (see DifNavPolicy.compute_loss for the keys)."""
@@ -209,30 +218,15 @@ class StateEncoder(nn.Module):
             raise ValueError(f"headings must be [{b}, {rgb.shape[2]}], got {tuple(headings.shape)}")
 
         valid = torch.cat([torch.ones(b, 1, dtype=torch.bool, device=rgb.device), hist_mask], dim=1)
-        if self.config.detach_history_panoramas and self.training and torch.is_grad_enabled() and h:
-            pano_now, pooled = self._panoramas_detached_history(rgb, depth, headings, hist_mask)
-        else:
-            pano_all = self._panoramas(rgb, depth, headings, valid)
-            pano_now = pano_all[:, 0]
-            pooled = pano_all.mean(dim=2)
+        pano_now, pooled = self.pooled_panoramas(rgb, depth, headings, hist_mask)
 
         current_geom = geom.new_tensor([0.0, 0.0, 1.0, 0.0, 0.0]).expand(b, 1, -1)
         all_geom = torch.cat([current_geom, geom], dim=1)
         steps = (all_geom[..., 4] * STEP_SCALE).round().long().clamp(0, self.config.max_step_embedding - 1)
         traj = pooled + self.geometry_proj(all_geom) + self.step_embedding(steps) + self.modality_embedding.weight[1]
-        # Optional inputs of the current point only (the episode's progress, the privileged goal).
-        for flag, key, proj, dim in (("episode_progress", "progress", self.progress_proj, PROGRESS_DIM),
-                                     ("privileged_goal", self.goal_key, self.goal_proj, self.goal_dim)):
-            if proj is None:
-                continue
-            value = batch.get(key)
-            if value is None or value.shape != (b, dim):
-                raise ValueError(f"{flag} needs {key} [{b}, {dim}], got "
-                                 f"{None if value is None else tuple(value.shape)}")
-            value = value.float()
-            if key == "landmark":  # out of sight, the landmark's place is not given
-                value = value * value[:, 3:4]
-            traj = torch.cat([traj[:, :1] + proj(value)[:, None], traj[:, 1:]], dim=1)
+        # Inputs of the current point only (the episode's progress).
+        for term in self.current_point_inputs(batch, b):
+            traj = torch.cat([traj[:, :1] + term[:, None], traj[:, 1:]], dim=1)
         pano = pano_now + self.modality_embedding.weight[0]
         traj_pad = ~valid
 

@@ -61,10 +61,8 @@ class NavigatorNode(Node):
 
         path = self.get_parameter("checkpoint").value
         device = self.get_parameter("device").value
+        # A checkpoint of a research lever or diagnosis control is refused here (CheckpointError).
         policy, extra = load_checkpoint(path, map_location=device)
-        if policy.config.privileged_goal:
-            raise ValueError(f"{path} is a point-goal diagnosis control (privileged_goal): it needs "
-                             "the goal, which a robot does not have; evaluate it in process")
         seed = self.get_parameter("seed").value
         self.agent = NavigatorAgent(policy, device=device,
                                     num_samples=self.get_parameter("num_samples").value or None,

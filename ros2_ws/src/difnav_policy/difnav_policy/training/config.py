@@ -76,7 +76,7 @@ class TrainConfig:
         feature_dtype: The dtype in which the training samples' frozen features (RGB view
             features, depth images, or their frozen-CNN encodings) are held in memory:
             "float32" (default) or "float16", which halves the tables held through the training
-            at a rounding of about 5e-4 relative (session 11, 21,600 samples: 1.36 -> 0.68 GB;
+            at a rounding of about 5e-4 relative (R1's training, 21,600 samples: 1.36 -> 0.68 GB;
             peak RSS while loading 4.09 -> 3.54 GB, as each bag is read in float32 first; 119k
             samples in float32 took 22 of the machine's 24 GB). Batches are cast back to
             float32, so the model computes as before. Held-out bags stay float32.
@@ -97,9 +97,6 @@ class TrainConfig:
             process from packed feature tables, the fastest on one device.
         cache_dir: Directory of the frozen-feature cache (features of every bag, computed once).
             Default None: $DIFNAV_FEATURE_CACHE, else ~/.cache/difnav/features.
-        scene_dirs: Dataset folders the bags were recorded in; their scenes give the goal
-            landmark's targets (data.landmarks) that goal_head_kind "landmark_pointer" trains
-            on. Default (): none (no other head needs them).
         checkpoint_every: Steps between intermediate checkpoints (written atomically to the
             output, with the state --resume needs); 0: only the final one. Default 1000.
         log_every: Steps between the loss entries of the training log (the first and last steps
@@ -126,7 +123,6 @@ class TrainConfig:
     num_threads: int | None = None
     num_workers: int = 0
     cache_dir: str | None = None
-    scene_dirs: tuple[str, ...] = ()
     checkpoint_every: int = 1000
     log_every: int = 10
     val_every: int = 250
@@ -135,9 +131,6 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if isinstance(self.cache_dir, os.PathLike):  # a Path is kept as its string: JSON-able
             object.__setattr__(self, "cache_dir", os.fspath(self.cache_dir))
-        if isinstance(self.scene_dirs, (list, str, os.PathLike)):  # from JSON or argparse's nargs
-            dirs = [self.scene_dirs] if isinstance(self.scene_dirs, (str, os.PathLike)) else self.scene_dirs
-            object.__setattr__(self, "scene_dirs", tuple(os.fspath(d) for d in dirs))
         if isinstance(self.train_only, list):  # from JSON or argparse's nargs
             object.__setattr__(self, "train_only", tuple(self.train_only))
 
@@ -191,9 +184,6 @@ class TrainConfig:
         _integer(self, "num_workers", 0)
         if self.cache_dir is not None and not isinstance(self.cache_dir, str):
             raise TrainConfigError(f"cache_dir must be a path, got {self.cache_dir!r}", "cache_dir")
-        if not isinstance(self.scene_dirs, tuple) or not all(isinstance(d, str) and d for d in self.scene_dirs):
-            raise TrainConfigError(f"scene_dirs must be dataset folder paths, got {self.scene_dirs!r}",
-                                   "scene_dirs")
         _integer(self, "checkpoint_every", 0)
         _integer(self, "log_every", 1)
         _integer(self, "val_every", 0)
@@ -270,9 +260,6 @@ _FLAGS: dict[str, tuple[dict[str, Any], str]] = {
                                    "packed features in the training process)"),
     "cache_dir": ({}, "frozen feature cache (default $DIFNAV_FEATURE_CACHE or "
                       "~/.cache/difnav/features)"),
-    "scene_dirs": ({"nargs": "+", "metavar": "DATASET"},
-                   "dataset folders the bags were recorded in, for the goal landmark's targets "
-                   "(goal_head_kind landmark_pointer)"),
     "checkpoint_every": ({"type": int}, "steps between intermediate checkpoints (0: only the last; "
                                         "default %(default)s)"),
     "log_every": ({"type": int}, "steps between training-log entries (default %(default)s)"),

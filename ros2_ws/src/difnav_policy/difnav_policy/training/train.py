@@ -19,7 +19,7 @@ import os
 import time
 from dataclasses import replace
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 import torch
@@ -28,7 +28,8 @@ from torch import nn
 from ..checkpoint import load_checkpoint, save_checkpoint
 from ..data.features import PackedSamples
 from ..data.samples import decision_kinds
-from ..data.training_data import load_training_data, reads_landmarks, reads_stated_goal
+from ..data.records import EpisodeRecord
+from ..data.training_data import load_training_data
 from ..model.config import DifNavConfig, load_config
 from ..model.policy import DifNavPolicy
 from .config import TrainConfig
@@ -127,11 +128,12 @@ def warm_start(policy: DifNavPolicy, changes: dict, fresh: Sequence[str] = ()) -
     For fine-tuning with an input removed or added, e.g. {"episode_progress": False}. fresh:
     top-level modules (e.g. "action_head") that start from new random weights all the same, for
     comparing heads trained on one fixed state encoder."""
+    config_class = type(policy.config)
     unknown = sorted(set(changes) - set(policy.config.to_dict()))
     if unknown:
-        raise ValueError(f"--set: {unknown} are no DifNavConfig fields")
-    config = DifNavConfig.from_dict({**policy.config.to_dict(), **changes})
-    changed = DifNavPolicy(config)
+        raise ValueError(f"--set: {unknown} are no {config_class.__name__} fields")
+    config = config_class.from_dict({**policy.config.to_dict(), **changes})
+    changed = type(policy)(config)
     missing = [m for m in fresh if getattr(changed, m, None) is None]
     if missing:
         raise ValueError(f"--fresh: the policy has no module {missing}")
@@ -217,7 +219,9 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
           init: str | os.PathLike | None = None, init_changes: dict | None = None,
           init_fresh: Sequence[str] = (), resume: bool = False,
           val_bags: Sequence[str | os.PathLike] | None = None,
-          log_path: str | os.PathLike | None = None, **overrides) -> Path:
+          log_path: str | os.PathLike | None = None, policy_class: type = DifNavPolicy,
+          prepare_records: Callable[[DifNavPolicy, list[EpisodeRecord]], None] | None = None,
+          **overrides) -> Path:
     """Train and write the EMA checkpoint to `out`; returns `out`.
 
     config: preset/JSON/config for a fresh policy (ignored with init or resume: the checkpoint's
@@ -232,6 +236,9 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
     device, ...; default TrainConfig()); keyword `overrides` are TrainConfig fields that replace
     its values, e.g. train(cfg, bags, out, steps=100, lr=1e-3). Raises ValueError for invalid
     settings (TrainConfig.validate), TypeError for a keyword that is no TrainConfig field.
+    policy_class: the policy (and through its config_class the config) to build and load
+    (DifNavPolicy; the research tools pass their subclass); prepare_records: attaches inputs the
+    bags do not hold to the records (data.training_data.load_training_data).
     """
     from diffusers.optimization import get_cosine_schedule_with_warmup
     from diffusers.training_utils import EMAModel
@@ -259,30 +266,23 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
 
     resume_state = None
     if resume and out.exists():
-        policy, extra = load_checkpoint(out)
+        policy, extra = load_checkpoint(out, policy_class=policy_class)
         resume_state = (extra or {}).get("train_state")
         if resume_state is None:
             raise ValueError(f"--resume: {out} holds no train_state (not written by train)")
         policy.load_state_dict(resume_state["model"])
     elif init is not None:
-        policy, _ = load_checkpoint(init)
+        policy, _ = load_checkpoint(init, policy_class=policy_class)
         if init_changes or init_fresh:
             policy = warm_start(policy, init_changes or {}, init_fresh)
     else:
-        policy = DifNavPolicy(load_config(config if config is not None else "cpu"))
+        policy = policy_class(load_config(config if config is not None else "cpu", policy_class.config_class))
     if settings.distance_loss_weight is not None:
         # A loss weight, not architecture: fine-tuning may change it (and the checkpoint records it).
         policy.config = replace(policy.config,
                                 distance_loss_weight=float(settings.distance_loss_weight))
     policy.to(dev)
 
-    if reads_landmarks(policy) and not settings.scene_dirs:
-        raise ValueError("goal_head_kind 'landmark_pointer' and privileged_goal_point 'landmark_in_sight' read "
-                         "the goal landmark's rows: give the dataset folders the bags were recorded in "
-                         "(TrainConfig.scene_dirs, --scene-dirs)")
-    if reads_stated_goal(policy) and not settings.scene_dirs:
-        raise ValueError("privileged_goal_point 'stated' reads the point the instruction names: give the "
-                         "dataset folders the bags were recorded in (TrainConfig.scene_dirs, --scene-dirs)")
     depth_cnn = None
     if settings.freeze_depth_cnn:
         depth_cnn = frozen_depth_cnn(policy, trained=init is not None or resume_state is not None,
@@ -292,7 +292,7 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
         torch.distributed.barrier()
     data = load_training_data(policy, bag_dirs, cache_dir, spacing,
                               feature_dtype=getattr(torch, settings.feature_dtype), depth_cnn=depth_cnn,
-                              scene_dirs=settings.scene_dirs)
+                              prepare_records=prepare_records)
     if world > 1 and rank == 0:
         torch.distributed.barrier()
 
@@ -339,7 +339,7 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
     if val_bags and rank == 0:
         from .validation import HeldOutValidation
 
-        held_out = load_training_data(policy, val_bags, cache_dir, spacing, scene_dirs=settings.scene_dirs)
+        held_out = load_training_data(policy, val_bags, cache_dir, spacing, prepare_records=prepare_records)
         validation = HeldOutValidation(PackedSamples(held_out.dataset), seed=seed)
         log.info("held-out validation on %d samples from %d bags", len(held_out.samples), len(held_out.bags))
 

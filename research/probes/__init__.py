@@ -1,0 +1,1 @@
+"""Probes: one-off measurements behind the research notes (`python -m research.probes.<name>`)."""
