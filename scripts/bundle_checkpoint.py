@@ -1,7 +1,7 @@
 """Copy a trained checkpoint into the package as the bundled default, without its trainer state.
 
     python scripts/bundle_checkpoint.py RUN_DIR/final.pt [--stop-threshold T] [--num-samples N]
-        [--description TEXT]
+        [--description TEXT] [--fp16] [--out PATH]
 
 The trainer state (raw weights, optimizer, scheduler, EMA) is what makes `train --resume`
 possible and is 4-5 times the model's size; the bundled copy keeps the EMA weights, config,
@@ -11,7 +11,9 @@ action stats and versions only. Writes ros2_ws/src/difnav_policy/checkpoints/dif
 diffusion samples per decision that the navigator draws by default (`--num-samples` of the
 evaluations measures them); --description the text the navigator logs when it loads the
 checkpoint (stored as extra["description"]). The bundled copy must load in the product: a
-checkpoint that uses a research lever is refused (difnav_policy.legacy_config).
+checkpoint that uses a research lever is refused (difnav_policy.legacy_config). --fp16 stores
+the floating-point weights in half precision (half the file; loading casts them back to float32,
+so the policy computes in float32 as before, on weights rounded to about 1e-3 relative).
 """
 
 import argparse
@@ -33,6 +35,7 @@ def main(argv=None) -> int:
                         help="the config's num_samples (samples per decision; the medoid is executed)")
     parser.add_argument("--out", type=Path, default=TARGET, help="where to write (default: the bundled default)")
     parser.add_argument("--description", default="DifNav bundled default (trained on the procedural datasets)")
+    parser.add_argument("--fp16", action="store_true", help="store the floating-point weights as float16")
     args = parser.parse_args(argv)
     payload = torch.load(args.source, map_location="cpu", weights_only=True)
     extra = dict(payload.get("extra") or {})
@@ -57,6 +60,9 @@ def main(argv=None) -> int:
         DifNavConfig.from_stored(payload["config"])
     except ValueError as error:
         parser.error(f"{args.source}: {error}")
+    if args.fp16:
+        payload["state_dict"] = {k: v.half() if v.is_floating_point() else v for k, v in payload["state_dict"].items()}
+        extra["stored_dtype"] = "float16"
     args.out.parent.mkdir(parents=True, exist_ok=True)
     torch.save(payload, args.out)
     print(f"{args.out} ({args.out.stat().st_size / 1e6:.1f} MB)")

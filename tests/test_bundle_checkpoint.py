@@ -52,3 +52,23 @@ def test_a_checkpoint_of_a_research_lever_is_not_bundled(tmp_path):
     with pytest.raises(SystemExit):
         bundle_main()([str(source), "--out", str(tmp_path / "bad.pt")])
     assert not (tmp_path / "bad.pt").exists()
+
+
+def test_fp16_bundle_is_half_the_size_and_loads_as_float32(tmp_path):
+    config = DifNavConfig(rgb_hw=(16, 16), depth_hw=(16, 16), rgb_input_size=32, depth_input_size=16,
+                          hidden_size=32, num_heads=2, down_dims=(16, 32), diffusion_step_embed_dim=16,
+                          distance_mlp=(16,))
+    policy = DifNavPolicy(config)
+    source = save_checkpoint(tmp_path / "run.pt", policy, {})
+    full, half = tmp_path / "full.pt", tmp_path / "half.pt"
+    main = bundle_main()
+    assert main([str(source), "--out", str(full)]) == 0
+    assert main([str(source), "--fp16", "--out", str(half)]) == 0
+    assert half.stat().st_size < 0.6 * full.stat().st_size
+    bundled, extra = load_checkpoint(half)
+    assert extra["stored_dtype"] == "float16"
+    for key, value in policy.state_dict().items():
+        loaded = bundled.state_dict()[key]
+        assert loaded.dtype == value.dtype
+        if value.is_floating_point():
+            torch.testing.assert_close(loaded, value, rtol=2e-3, atol=1e-4)

@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# The paper's protocol from nothing (DifNav, Table 1 and the DAgger ablation): the paper dataset
+# from its seed, then per scene category one model: BC on clean expert demonstrations, 5 DAgger
+# rounds at alpha 0.10, the final fine-tune on the aggregate, and the alpha ablation (0.25, 0.50,
+# 0.75) on narrow_space. Writes OUT/results.md, OUT/results.csv and OUT/sr_per_round.png.
+#
+#   scripts/reproduce_paper.sh [OUT]          (default runs/paper)
+#
+# Resumable: run it again after an interruption and it goes on where it stopped. The three
+# categories run side by side, one process each (CATEGORIES="open_area" runs one); extra flags
+# for `python -m difnav_policy.cli.paper run` go in PAPER_FLAGS (e.g. "--bc-steps 1200").
+# On 2 CPU cores it takes about 2 hours; bundle the results with scripts/bundle_paper.sh OUT.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+set +u; . ./env.sh; set -u
+OUT="${1:-runs/paper}"
+CATEGORIES="${CATEGORIES:-open_area narrow_space stairs}"
+mkdir -p "$OUT"
+# The dataset first, once, so that the processes below do not make it side by side.
+python -m difnav_policy.cli.paper run --out "$OUT" --categories open_area --prepare-only ${PAPER_FLAGS:-}
+pids=()
+for category in $CATEGORIES; do
+  python -m difnav_policy.cli.paper run --out "$OUT" --categories "$category" ${PAPER_FLAGS:-} \
+    > "$OUT/run_$category.log" 2>&1 &
+  pids+=($!)
+  echo "[paper] $category: progress in $OUT/run_$category.log, step logs in $OUT/logs/"
+done
+status=0
+for pid in "${pids[@]}"; do wait "$pid" || status=1; done
+python -m difnav_policy.cli.paper report --out "$OUT" ${PAPER_FLAGS:-}
+exit $status
