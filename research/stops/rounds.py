@@ -10,7 +10,7 @@ holds per round:
   bootstrap over routes;
 - SR per scene category;
 - the SR difference to the round before, with its paired interval and the routes better and
-  worse (evaluation.compare), and the same for the last round against the first (the final
+  worse (stops.compare), and the same for the last round against the first (the final
   model against BC).
 
 `python -m research.stops.rounds --round E7 E7_S0.json E7_S1.json --round R1 R1_S0.json
