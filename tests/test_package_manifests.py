@@ -11,7 +11,8 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "ros2_ws" / "src"
 ROS_PACKAGES = {"rclpy", "rcl_interfaces", "ament_index_python", "std_msgs", "sensor_msgs",
-                "geometry_msgs", "nav_msgs", "difnav_msgs", "difnav_sim", "difnav_policy"}
+                "geometry_msgs", "nav_msgs", "rosgraph_msgs", "difnav_msgs", "difnav_sim",
+                "difnav_policy"}
 # Import name -> rosdep key.
 ROSDEP_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy",
                "matplotlib": "python3-matplotlib", "shapely": "python3-shapely",

@@ -14,6 +14,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>difnav_msgs</exec_depend>
 
   <!-- Python libraries with a rosdep key (trimesh's is a pip key). embreex (the ray tracer) has

@@ -21,4 +21,5 @@ simulator:
     frame_id: odom          # frame of odometry and accepted goals
     auto_start: true        # start the first episode without a /start_episode call
     auto_advance: false     # start the next episode when one ends
+    mode: lockstep          # lockstep: /panorama per /waypoint_goal; robot: cmd_vel -> /clock, odom, cameras (simulator_robot.yaml)
     free_episodes: true     # an instruction other than the episode's own (a user's) gets a free episode: no goal, not scored

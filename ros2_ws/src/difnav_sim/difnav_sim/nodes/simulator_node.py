@@ -23,6 +23,11 @@ logs the path length, decisions, collisions and where the agent stopped. For a f
 The /instruction subscription is made with the first episode (before it there is nothing to
 compare an instruction with), so that a driver waiting for a reader of /instruction
 (graph.runner) still waits for the agent, not for the simulator.
+
+Robot mode (parameter mode:=robot, params file config/simulator_robot.yaml): instead of the
+lock-step /panorama and /waypoint_goal, the streams of a robot: cmd_vel in, /clock, odom and a
+camera rig's Image + CameraInfo out, in simulated time; episodes, services and scoring as above.
+See difnav_sim.nodes.robot_mode (the node side) and difnav_sim.robot_mode (the core).
 """
 
 import math
@@ -103,9 +108,14 @@ class SimulatorNode(Node):
         self.declare_parameter("seed", 0, describe("seed of everything random in the simulator"))
         self.declare_parameter("frame_id", "odom", describe("frame of odometry and accepted goals"))
         self.declare_parameter("auto_start", True, describe(
-            "start the first episode as soon as something subscribes to the panoramas"))
+            "start the first episode as soon as something subscribes to the panoramas (robot "
+            "mode: at once)"))
         self.declare_parameter("auto_advance", False, describe(
             "start the next episode of the split when one ends (stop or max_steps)"))
+        self.declare_parameter("mode", "lockstep", describe(
+            "lockstep: one /odom + /panorama per executed /waypoint_goal (training, evaluation); "
+            "robot: a robot's continuous streams in simulated time (cmd_vel in; /clock, odom, "
+            "camera Image + CameraInfo out; see config/simulator_robot.yaml)"))
         self.declare_parameter("free_episodes", True, describe(
             "an instruction on /instruction that is not the running episode's own (a user's; "
             "evaluate and dagger send the episode's) starts a free episode where the agent "
@@ -140,12 +150,17 @@ class SimulatorNode(Node):
             seed=p["seed"], render_workers=p["render_workers"])
         self.get_logger().info(f"serving {len(self.env.episode_ids)} episodes of split "
                                f"'{p['split']}' from {dataset}")
+        mode = self.get_parameter("mode").value
+        if mode not in ("lockstep", "robot"):
+            raise ValueError(f"mode must be lockstep or robot, got {mode!r}")
 
-        self.panorama_pub = self.create_publisher(Panorama, "panorama", PANORAMA_QOS)
+        self.robot = None  # robot mode (difnav_sim.nodes.robot_mode.RobotMode)
         self.odom_pub = self.create_publisher(Odometry, "odom", ODOM_QOS)
         self.episode_pub = self.create_publisher(EpisodeInfo, "episode", EPISODE_QOS)
         self.result_pub = self.create_publisher(EpisodeResult, "episode_result", COMMAND_QOS)
-        self.create_subscription(PoseStamped, "waypoint_goal", self.on_goal, COMMAND_QOS)
+        if mode == "lockstep":
+            self.panorama_pub = self.create_publisher(Panorama, "panorama", PANORAMA_QOS)
+            self.create_subscription(PoseStamped, "waypoint_goal", self.on_goal, COMMAND_QOS)
         self.create_subscription(StopDecision, "stop", self.on_stop, COMMAND_QOS)
         self.create_service(StartEpisode, "start_episode", self.on_start_episode)
         self.create_service(OracleWaypoint, "oracle_waypoint", self.on_oracle)
@@ -155,12 +170,16 @@ class SimulatorNode(Node):
         self.free_count = 0
         self.observation_stamp = None  # header stamp of the last published observation
         self.auto_start_timer = None
+        if mode == "robot":
+            from difnav_sim.nodes.robot_mode import RobotMode
+            self.robot = RobotMode(self)
         if self.get_parameter("auto_start").value:
-            # Lock-step: the first panorama is published once, so wait for its reader.
+            # Lock-step: the first panorama is published once, so wait for its reader. Robot
+            # mode streams continuously: the first episode starts at once.
             self.auto_start_timer = self.create_timer(0.2, self.start_when_subscribed)
 
     def start_when_subscribed(self):
-        if self.panorama_pub.get_subscription_count() == 0:
+        if self.robot is None and self.panorama_pub.get_subscription_count() == 0:
             return
         self.destroy_timer(self.auto_start_timer)
         self.auto_start_timer = None
@@ -171,7 +190,8 @@ class SimulatorNode(Node):
     def start(self, episode_id: str, split: str = ""):
         if self.running:
             self.finish("new_episode")
-        observation = self.env.reset(episode_id or None, split=split or None)
+        observation = self.env.reset(episode_id or None, split=split or None,
+                                     observe=self.robot is None)
         self.running = True
         info = self.episode_info()
         self.episode_pub.publish(info)
@@ -184,7 +204,10 @@ class SimulatorNode(Node):
             f"ends against its goal {xyz((info.goal.x, info.goal.y, info.goal.z))} (success radius "
             f"{info.success_radius:.2f} m, {info.geodesic_distance:.2f} m from the start) for its "
             f"own instruction {info.instruction[:100]!r}; {others}")
-        self.publish_observation(observation)
+        if self.robot is None:
+            self.publish_observation(observation)
+        else:
+            self.robot.episode_started()
         if self.free_episodes and self.instruction_sub is None:
             self.instruction_sub = self.create_subscription(
                 String, "instruction", self.on_instruction, COMMAND_QOS)
@@ -194,6 +217,8 @@ class SimulatorNode(Node):
         """End the running episode: publish its EpisodeResult (stamped `stamp`, default now) and
         log it. With auto_advance, an episode that ended by itself (stop, max_steps) is followed
         by the next one of the split."""
+        if self.robot is not None:
+            self.robot.before_end()
         metrics = self.env.end(end_reason) if not self.env.done else self.env.result(end_reason)
         self.running = False
         self.result_pub.publish(self.result_message(metrics, end_reason, stamp))
@@ -214,7 +239,7 @@ class SimulatorNode(Node):
                 f"episode {episode.episode_id} ended ({end_reason}): "
                 f"SR {metrics.success:.0f} SPL {metrics.spl:.2f} NE {metrics.navigation_error:.2f} m "
                 f"TL {metrics.trajectory_length:.2f} m collisions {metrics.collisions}")
-        if self.get_parameter("auto_advance").value and end_reason in ("stop", "max_steps"):
+        if self.get_parameter("auto_advance").value and end_reason in ("stop", "max_steps", "max_time"):
             self.start("")
 
     def on_instruction(self, msg: String):
@@ -264,11 +289,15 @@ class SimulatorNode(Node):
                  f"{text[:100]!r}: from where the agent stands {xyz(free.start_position)}, no goal, "
                  "nothing is scored; its end logs the path length, decisions, collisions and the "
                  "stop position")
-        if republish:
+        if self.robot is not None:
+            self.robot.episode_started()  # the robot goes on from where it is; new time budget
+        elif republish:
             self.publish_observation(self.env.observation())
 
     # ------------------------------------------------------------------------------ streams
     def header(self):
+        if self.robot is not None:  # simulated time
+            return self.robot.header()
         return Header(stamp=self.get_clock().now().to_msg(), frame_id=self.frame_id)
 
     def publish_observation(self, observation):

@@ -65,6 +65,20 @@ def view_directions(width: int, height: int, num_views: int, hfov: float) -> np.
     return np.stack([x, y, z], axis=-1).reshape(-1, 3)
 
 
+def mesh_tables(mesh: trimesh.Trimesh):
+    """The tracers' view of a mesh: triangles [F, 3, 3] float64, unit face normals [F + 1, 3] and
+    face colours [F + 1, 3] (float32, 0-255), each with a trailing row for primID -1 (a miss: zero
+    normal, MISS_COLOUR), so that a plain gather handles misses."""
+    triangles = np.asarray(mesh.vertices, dtype=np.float64)[np.asarray(mesh.faces)]
+    normals = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    normals = np.where(length > 0, normals / np.maximum(length, 1e-30), 0.0)
+    colours = np.asarray(mesh.visual.face_colors, dtype=np.float32)[:, :3]
+    normals = np.vstack([normals, np.zeros((1, 3))]).astype(np.float32)
+    colours = np.vstack([colours, MISS_COLOUR[None]]).astype(np.float32)
+    return triangles, normals, colours
+
+
 class _Tracer:
     """Casts and shades one slice of the panorama's rays (in this process or in a worker)."""
 
@@ -199,14 +213,7 @@ class PanoramaRenderer:
         self.hfov, self.max_depth, self.camera_height = float(hfov), float(max_depth), float(camera_height)
         self.headings = (np.arange(self.num_views) * (2.0 * math.pi / self.num_views)).astype(np.float32)
 
-        triangles = np.asarray(mesh.vertices, dtype=np.float64)[np.asarray(mesh.faces)]
-        normals = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
-        length = np.linalg.norm(normals, axis=1, keepdims=True)
-        normals = np.where(length > 0, normals / np.maximum(length, 1e-30), 0.0)
-        colours = np.asarray(mesh.visual.face_colors, dtype=np.float32)[:, :3]
-        # a trailing row for primID -1 (miss), so a plain gather handles misses
-        normals = np.vstack([normals, np.zeros((1, 3))]).astype(np.float32)
-        colours = np.vstack([colours, MISS_COLOUR[None]]).astype(np.float32)
+        triangles, normals, colours = mesh_tables(mesh)
         directions = view_directions(self.width, self.height, self.num_views, self.hfov)
         self._num_rays = n = len(directions)
         if method == "per_view":

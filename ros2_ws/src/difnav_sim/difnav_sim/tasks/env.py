@@ -6,6 +6,10 @@ toward it and walks at most max_step_length with sliding collisions (navigation.
 new RGB-D panorama is rendered. An episode ends on stop(), after max_steps decisions
 ("max_steps"), or when another episode starts ("new_episode").
 
+Robot mode (difnav_sim.robot_mode) moves the agent continuously instead of by step(): move()
+sets its pose (recording trajectory points, contacts and collisions as it says) and
+count_decision() counts a decision without executing it; reset(observe=False) skips the panorama.
+
 start_free() begins a free episode instead: a user's own instruction in the current scene, from
 where the agent stands, with no goal. Its path, decisions and collisions are counted as in any
 episode, but nothing is scored: result() has success False and NaN for every goal measure.
@@ -225,12 +229,18 @@ class VLNCEEnv:
     def scene(self):
         return None if self._state is None else self._state.scene
 
+    @property
+    def motion(self):
+        """The current scene's MotionModel (the collision model of step() and robot mode)."""
+        return None if self._state is None else self._state.motion
+
     # ------------------------------------------------------------- episode control
 
-    def reset(self, episode_id=None, split: str | None = None) -> Observation:
+    def reset(self, episode_id=None, split: str | None = None, observe: bool = True) -> Observation | None:
         """Start an episode: the given one, or the next of the split in order (cycling).
 
-        split (optional) switches to another split of the dataset directory first.
+        split (optional) switches to another split of the dataset directory first. Returns the
+        panorama at the start, or None with observe=False (robot mode renders its own cameras).
         """
         if split:
             self.use_split(split)
@@ -261,7 +271,7 @@ class VLNCEEnv:
         start = np.asarray(start, dtype=np.float64)
         self._pose = (float(start[0]), float(start[1]), float(start[2]), float(episode.start_yaw))
         self._begin()
-        return self.observation()
+        return self.observation() if observe else None
 
     def _begin(self) -> None:
         """Counters and trajectory of a new episode that starts at the current pose."""
@@ -346,6 +356,34 @@ class VLNCEEnv:
         if self.steps >= self.max_steps:
             self.end("max_steps")
         return StepOutcome(self.observation(), collided, clipped, self._done)
+
+    def move(self, pose, record: bool = False, contacts: int = 0, collision: bool = False) -> None:
+        """Robot mode: the agent is at pose (x, y, z_floor, yaw) after continuous motion (no
+        decision is counted). While an episode runs, record appends the position to the
+        trajectory, contacts are added and collision counts one collision; after its end only
+        the pose changes (a free episode would start from there)."""
+        if self._state is None:
+            raise EpisodeNotRunningError("move: no scene yet (reset() an episode first)")
+        pose = tuple(float(v) for v in pose)
+        if len(pose) != 4 or not all(math.isfinite(v) for v in pose):
+            raise ValueError(f"pose must be a finite (x, y, z_floor, yaw), got {pose!r}")
+        self._pose = pose
+        if self._done:
+            return
+        if record:
+            self._trajectory.append(np.array(pose[:3], dtype=np.float64))
+        self.contacts += int(contacts)
+        if collision:
+            self.collisions += 1
+
+    def count_decision(self) -> bool:
+        """Robot mode: one decision of the navigator (a waypoint goal, followed by the robot, not
+        executed here); the episode ends at max_steps as with step(). Returns done."""
+        self._require_running("count_decision")
+        self.steps += 1
+        if self.steps >= self.max_steps:
+            self.end("max_steps")
+        return self._done
 
     def reject_goal(self, reason: str = "") -> None:
         """Count a waypoint goal refused before reaching step() (e.g. an unknown frame)."""
