@@ -9,7 +9,8 @@
 # Resumable: run it again after an interruption and it goes on where it stopped. The three
 # categories run side by side, one process each (CATEGORIES="open_area" runs one); extra flags
 # for `python -m difnav_policy.cli.paper run` go in PAPER_FLAGS (e.g. "--bc-steps 1200").
-# On 2 CPU cores it takes about 2 hours; bundle the results with scripts/bundle_paper.sh OUT.
+# At the end every finished category's final model is bundled (float16 weights) as
+# ros2_ws/src/difnav_policy/checkpoints/paper/<category>.pt; BUNDLE=0 skips that.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -29,4 +30,13 @@ done
 status=0
 for pid in "${pids[@]}"; do wait "$pid" || status=1; done
 python -m difnav_policy.cli.paper report --out "$OUT" ${PAPER_FLAGS:-}
+if [ "${BUNDLE:-1}" = 1 ]; then
+  for category in $CATEGORIES; do
+    final="$OUT/$category/alpha_0.10/final.pt"
+    [ -f "$OUT/$category/alpha_0.10/final.done" ] || { echo "[paper] $category: no final model yet, not bundled"; continue; }
+    python scripts/bundle_checkpoint.py "$final" --fp16 \
+      --out "ros2_ws/src/difnav_policy/checkpoints/paper/$category.pt" \
+      --description "DifNav per-scene model ($category), the paper's protocol (scripts/reproduce_paper.sh): BC on clean expert demonstrations, 5 DAgger rounds at alpha 0.10, final fine-tune on the aggregate"
+  done
+fi
 exit $status

@@ -175,3 +175,36 @@ def test_cli_rejects_bad_settings_with_a_message(capsys):
         main(["run", "--out", "/tmp/x", "--train-routes", "3", "--holdout-routes", "5"])
     assert exit_.value.code == 2
     assert "holdout_routes" in capsys.readouterr().err
+
+
+def test_paper_table_measures_each_bundled_checkpoint_afresh(run_dir, capsys):
+    checkpoints = run_dir / "checkpoints"
+    checkpoints.mkdir()
+    (checkpoints / "open_area.pt").write_bytes(b"x")
+    (checkpoints / "stairs.pt").write_bytes(b"x")
+    protocol = PaperProtocol(train_routes=8, holdout_routes=2)
+
+    class TableRecorder(Recorder):
+        def call(self, name, module, args):
+            super().call(name, module, args)
+            out = Path(args[args.index("--out") + 1])
+            (out / "episodes.csv").write_text(f"episode_id,success\n{name}-1,1\n{name}-2,0\n")
+
+    runner = TableRecorder(run_dir)
+    assert paper.table(run_dir, protocol, checkpoints, runner=runner) == 0
+    evaluated = [args[args.index("--checkpoint") + 1] for _, _, args in runner.calls]
+    assert [Path(c).name for c in evaluated] == ["open_area.pt", "stairs.pt"]
+    assert all(args[args.index("--split") + 1] == "val_seen" for _, _, args in runner.calls)
+    ids = runner.calls[0][2][runner.calls[0][2].index("--episode-ids") + 1]
+    assert len(Path(ids).read_text().split()) == 9  # the whole val_seen of the scene
+    assert len((run_dir / "episodes.csv").read_text().splitlines()) == 1 + 4
+    text = capsys.readouterr().out
+    assert "no checkpoint" in text and "93.3" in text
+    runner = TableRecorder(run_dir)
+    paper.table(run_dir, protocol, checkpoints, runner=runner)
+    assert len(runner.calls) == 2  # measured again, not read from the last run
+
+
+def test_paper_table_without_checkpoints_says_how_to_make_them(tmp_path, capsys):
+    assert paper.table(tmp_path, PaperProtocol(), tmp_path / "none") == 2
+    assert "reproduce_paper.sh" in capsys.readouterr().err

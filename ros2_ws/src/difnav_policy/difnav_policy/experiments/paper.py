@@ -445,25 +445,31 @@ def run(out: Path, protocol: PaperProtocol, categories: tuple[str, ...], only_al
     return 0
 
 
-def table(out: Path, protocol: PaperProtocol, checkpoints: Path) -> int:
+def table(out: Path, protocol: PaperProtocol, checkpoints: Path, runner: Runner | None = None) -> int:
     """`make paper-table`: the paper dataset from its seed, and each bundled per-category
-    checkpoint on its own scene's whole val_seen; DIR/episodes.csv and the table beside the paper's."""
+    checkpoint (checkpoints/<category>.pt) on its own scene's whole val_seen, measured afresh;
+    writes DIR/episodes.csv (evaluate's columns) and DIR/table.md, and prints the table beside
+    the paper's. A category without a checkpoint is listed as such; none at all is an error."""
     from tqdm import tqdm
 
+    present = [c for c in CATEGORIES if (checkpoints / f"{c}.pt").exists()]
+    if not present:
+        print(f"paper-table: no per-category checkpoint (<category>.pt) in {checkpoints}; "
+              f"train them with scripts/reproduce_paper.sh", file=sys.stderr)
+        return 2
     out.mkdir(parents=True, exist_ok=True)
-    runner = Runner(out, threads=2)
+    runner = runner or Runner(out, threads=2)
     dataset = out / "dataset"
     if not (dataset / "dataset.json").exists():
         runner.call("dataset", MAKE_DATASET, make_dataset_args(protocol, dataset))
     ids = episode_ids(dataset, protocol)
     rows, summaries = [], {}
-    for category in tqdm(CATEGORIES, desc="paper table", unit="checkpoint"):
-        checkpoint = checkpoints / f"{category}.pt"
-        if not checkpoint.exists():
-            raise FileNotFoundError(f"no bundled paper checkpoint {checkpoint}")
+    for category in tqdm(present, desc="paper table", unit="checkpoint"):
         ids_file = out / f"{category}_val_seen.txt"
         ids_file.write_text("\n".join(ids[category]["val_seen"]) + "\n")
-        summaries[category] = runner.evaluate(category, dataset, "val_seen", ids_file, checkpoint, out / category)
+        (out / category / "summary.json").unlink(missing_ok=True)
+        summaries[category] = runner.evaluate(category, dataset, "val_seen", ids_file,
+                                              checkpoints / f"{category}.pt", out / category)
         with open(out / category / "episodes.csv", newline="") as f:
             rows += list(csv.DictReader(f))
     with open(out / "episodes.csv", "w", newline="") as f:
@@ -472,10 +478,12 @@ def table(out: Path, protocol: PaperProtocol, checkpoints: Path) -> int:
         writer.writerows(rows)
     lines = ["| category | SR [95 %] | OSR | SPL | NE | Coll. | episodes | paper SR | paper OSR | paper SPL | paper NE |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    for category, s in summaries.items():
+    for category in CATEGORIES:
         p = PAPER_TABLE1[category]
-        lines.append(f"| {category} | {_interval(s)} | {s['OSR']:.1f} | {s['SPL']:.1f} | {s['NE']:.2f} | "
-                     f"{s['Coll.']:.2f} | {s['episodes']} | {p['SR']} | {p['OSR']} | {p['SPL']} | {p['NE']} |")
+        s = summaries.get(category)
+        ours = (f"{_interval(s)} | {s['OSR']:.1f} | {s['SPL']:.1f} | {s['NE']:.2f} | {s['Coll.']:.2f} | "
+                f"{s['episodes']}") if s else "no checkpoint | | | | | "
+        lines.append(f"| {category} | {ours} | {p['SR']} | {p['OSR']} | {p['SPL']} | {p['NE']} |")
     text = "\n".join(lines) + "\n"
     (out / "table.md").write_text(text)
     print(text)
