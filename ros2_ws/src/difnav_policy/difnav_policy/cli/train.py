@@ -7,6 +7,7 @@ import logging
 from pathlib import Path
 from typing import Sequence
 
+from ..data.robot_bags import RobotBagError, RobotBagOptions
 from ..model.policy import DifNavPolicy
 from ..training.config import TRAINABLE_MODULES, TrainConfig, add_train_arguments, train_config_from_args
 from ..training.train import log, parse_config_changes, train
@@ -31,6 +32,20 @@ def build_parser(prog: str = "train") -> argparse.ArgumentParser:
     p.add_argument("--val-bags", nargs="+", default=None,
                    help="held-out bag directories (e.g. val_seen expert demonstrations) measured "
                         "during training; learning curves in <out stem>.curves.png")
+    robot = p.add_argument_group(
+        "robot bags", "bags of a robot's standard topics (camera Images + CameraInfo, odometry, "
+        "the instruction on /instruction or in the bag directory's instruction.txt, which wins), "
+        "read next to episode bags; see difnav_policy.data.robot_bags")
+    robot.add_argument("--robot-rig", default=None, metavar="PARAMS.yaml",
+                       help="panorama_assembler params file of the robot's cameras (e.g. "
+                            "config/panorama_four_cameras.yaml); a bag's own rig.yaml wins")
+    robot.add_argument("--robot-spacing", type=float, default=None, metavar="M",
+                       help="decision points every M metres along the recorded path, labelled "
+                            "with the pose M ahead (default: the policy's waypoint_spacing)")
+    robot.add_argument("--robot-odom", default=None, metavar="TOPIC",
+                       help="odometry topic (default /odom, or the bag's only Odometry topic)")
+    robot.add_argument("--robot-instruction-topic", default="/instruction", metavar="TOPIC",
+                       help="std_msgs/String topic of the instruction (default /instruction)")
     add_train_arguments(p, TrainConfig())
     return p
 
@@ -48,6 +63,14 @@ def parse_args(argv: Sequence[str] | None, p: argparse.ArgumentParser | None = N
         p.error("--set changes the --init checkpoint's config: give --init")
     if args.fresh and not args.init:
         p.error("--fresh re-initialises modules of the --init checkpoint: give --init")
+    if args.robot_spacing is not None and not args.robot_spacing > 0:
+        p.error(f"--robot-spacing must be > 0 m, got {args.robot_spacing}")
+    if args.robot_rig is not None and not Path(args.robot_rig).is_file():
+        p.error(f"--robot-rig {args.robot_rig}: no such file (a panorama_assembler params file, "
+                "e.g. config/panorama_four_cameras.yaml)")
+    args.robot_bags = RobotBagOptions(rig=args.robot_rig, spacing=args.robot_spacing,
+                                      odom_topic=args.robot_odom,
+                                      instruction_topic=args.robot_instruction_topic)
     return args
 
 
@@ -56,9 +79,14 @@ def run(args: argparse.Namespace, policy_class: type = DifNavPolicy, prepare_rec
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     if args.config is not None and (args.init or (args.resume and Path(args.out).exists())):
         log.warning("--config is ignored with --init/--resume: the checkpoint's config is used")
-    train(args.config, args.bags, args.out, args.train_config, init=args.init,
-          init_changes=args.init_changes, init_fresh=tuple(args.fresh), resume=args.resume,
-          val_bags=args.val_bags, policy_class=policy_class, prepare_records=prepare_records)
+    try:
+        train(args.config, args.bags, args.out, args.train_config, init=args.init,
+              init_changes=args.init_changes, init_fresh=tuple(args.fresh), resume=args.resume,
+              val_bags=args.val_bags, policy_class=policy_class, prepare_records=prepare_records,
+              robot_bags=getattr(args, "robot_bags", None))
+    except RobotBagError as error:  # user input: the message names the fix, no traceback
+        log.error("%s", error)
+        return 2
     return 0
 
 

@@ -114,17 +114,20 @@ class FeatureCache:
         self.hits = 0
         self.misses = 0
 
-    def _entry(self, bag: Path) -> tuple[Path, dict]:
+    def _entry(self, bag: Path, variant: str | None = None) -> tuple[Path, dict]:
         key = {"bag": bag_fingerprint(bag), "encoder": self.config_hash}
+        if variant is not None:  # what else the record depends on (a robot bag's rig, spacing)
+            key["variant"] = variant
         digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:24]
         return self.cache_dir / f"{Path(bag).name}-{digest}.pt", key
 
     def has(self, bag: str | os.PathLike) -> bool:
         return self._entry(Path(bag))[0].is_file()
 
-    def load(self, bag: str | os.PathLike) -> EpisodeFeatures | None:
-        """The cached features of `bag`, or None when absent, stale or unreadable."""
-        file, key = self._entry(Path(bag))
+    def load(self, bag: str | os.PathLike, variant: str | None = None) -> EpisodeFeatures | None:
+        """The cached features of `bag`, or None when absent, stale or unreadable. variant: what
+        besides the bag's files its record depends on (data.robot_bags), None for episode bags."""
+        file, key = self._entry(Path(bag), variant)
         if not file.is_file():
             return None
         try:
@@ -152,9 +155,10 @@ class FeatureCache:
             raise ValueError(f"features of {bag} cover {count} decisions, the bag has "
                              f"{len(record.decisions)}")
 
-    def compute_and_store(self, bag: str | os.PathLike, record: EpisodeRecord) -> EpisodeFeatures:
+    def compute_and_store(self, bag: str | os.PathLike, record: EpisodeRecord,
+                          variant: str | None = None) -> EpisodeFeatures:
         features = self.compute(record)
-        file, key = self._entry(Path(bag))
+        file, key = self._entry(Path(bag), variant)
         file.parent.mkdir(parents=True, exist_ok=True)
         tmp = file.with_name(file.name + f".tmp{os.getpid()}")
         torch.save({"key": json.dumps(key, sort_keys=True), "panorama": features.panorama,

@@ -221,7 +221,7 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
           val_bags: Sequence[str | os.PathLike] | None = None,
           log_path: str | os.PathLike | None = None, policy_class: type = DifNavPolicy,
           prepare_records: Callable[[DifNavPolicy, list[EpisodeRecord]], None] | None = None,
-          **overrides) -> Path:
+          robot_bags=None, **overrides) -> Path:
     """Train and write the EMA checkpoint to `out`; returns `out`.
 
     config: preset/JSON/config for a fresh policy (ignored with init or resume: the checkpoint's
@@ -238,7 +238,9 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
     settings (TrainConfig.validate), TypeError for a keyword that is no TrainConfig field.
     policy_class: the policy (and through its config_class the config) to build and load
     (DifNavPolicy; the research tools pass their subclass); prepare_records: attaches inputs the
-    bags do not hold to the records (data.training_data.load_training_data).
+    bags do not hold to the records (data.training_data.load_training_data). robot_bags:
+    data.robot_bags.RobotBagOptions for the robot bags (cameras + odometry, no /episode) under
+    bag_dirs and val_bags (the rig, the decision spacing).
     """
     from diffusers.optimization import get_cosine_schedule_with_warmup
     from diffusers.training_utils import EMAModel
@@ -292,7 +294,7 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
         torch.distributed.barrier()
     data = load_training_data(policy, bag_dirs, cache_dir, spacing,
                               feature_dtype=getattr(torch, settings.feature_dtype), depth_cnn=depth_cnn,
-                              prepare_records=prepare_records)
+                              prepare_records=prepare_records, robot=robot_bags)
     if world > 1 and rank == 0:
         torch.distributed.barrier()
 
@@ -339,7 +341,8 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
     if val_bags and rank == 0:
         from .validation import HeldOutValidation
 
-        held_out = load_training_data(policy, val_bags, cache_dir, spacing, prepare_records=prepare_records)
+        held_out = load_training_data(policy, val_bags, cache_dir, spacing, prepare_records=prepare_records,
+                                      robot=robot_bags)
         validation = HeldOutValidation(PackedSamples(held_out.dataset), seed=seed)
         log.info("held-out validation on %d samples from %d bags", len(held_out.samples), len(held_out.bags))
 
