@@ -68,12 +68,12 @@ from rosbags.rosbag2 import Reader
 from ..robot.assembler import (
     AssemblerInputError,
     CameraPose,
+    EquirectCamera,
     PinholeCamera,
     SourceCamera,
     SourceImage,
     ViewSpec,
     build_maps,
-    equirect_rig,
 )
 from ..robot.sync import ApproximateTimeSync
 from .bags import BagError, get_episode_typestore
@@ -457,7 +457,6 @@ def _camera_models(bag: Path, rig: RobotRig, scan: _Scan) -> list[SourceCamera]:
             if first is None:
                 raise RobotBagError(f"{bag}: no message on {topic} (camera {cam.name})")
             if cam.equirect:
-                from ..robot.assembler import EquirectCamera
                 models[kind] = EquirectCamera(int(first.width), int(first.height))
                 continue
             info = scan.infos.get(info_topic) if info_topic else None
