@@ -7,8 +7,9 @@ trainable weights (diffusers EMAModel, power 0.75 as NoMaD, foreach) -> checkpoi
 weights. On CPU the heap keeps freed memory for the next step (keep_freed_memory). The checkpoint's
 `extra["train_state"]` keeps the raw weights, optimizer, scheduler, EMA and step for --resume.
 Runs under torchrun: with WORLD_SIZE > 1 every rank trains its DistributedSampler share and only
-rank 0 writes checkpoints and logs. The training settings (length, optimizer, device, ...) are one
-TrainConfig (training.config), whose flags the `dagger` and `ablations` commands share.
+rank 0 writes checkpoints and logs (the logged losses are the mean over the ranks). The training
+settings (length, optimizer, device, ...) are one TrainConfig (training.config), whose flags the
+`dagger` and `ablations` commands share.
 """
 
 from __future__ import annotations
@@ -443,7 +444,11 @@ def train(config: str | os.PathLike | DifNavConfig | None, bag_dirs: Sequence[st
             seen += batch["action"].shape[0] * world
             if step % settings.log_every == 0 or step == total_steps or step == start_step + 1:
                 entry = {"step": step, "epoch": epoch, "lr": scheduler.get_last_lr()[0]}
-                entry.update({k: float(v.detach()) for k, v in losses.items()})
+                values = torch.stack([v.detach().float() for v in losses.values()])
+                if world > 1:  # the global batch's losses (the mean over the ranks), not rank 0's share's
+                    torch.distributed.all_reduce(values)
+                    values /= world
+                entry.update(zip(losses, values.tolist()))
                 history.append(entry)
                 bar.set_postfix(loss=f"{entry['loss']:.4f}")
             bar.update(1)
