@@ -15,6 +15,7 @@ setup(
         (f"share/{PACKAGE}/config/ablations", glob("config/ablations/*.json")),
         (f"share/{PACKAGE}/checkpoints", glob("checkpoints/*.pt") + glob("checkpoints/*.json")
          + glob("checkpoints/*.md")),
+        (f"share/{PACKAGE}/checkpoints/paper", glob("checkpoints/paper/*.pt") + glob("checkpoints/paper/*.md")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
