@@ -1,6 +1,7 @@
 """bag -> train -> checkpoint -> navigator in its own process, deciding on a published panorama."""
 
 import math
+import time
 
 import numpy as np
 from conftest import spin_until
@@ -52,21 +53,30 @@ def test_navigator_publishes_goal_stop_and_every_sample(processes, ros_node, tin
     assert spin_until(ros_node, lambda: instruction_pub.get_subscription_count() > 0
                       and pano_pub.get_subscription_count() > 0, 120), processes.log("navigator")
 
+    def until(predicate, *messages, timeout=60):
+        """Publish the messages every 0.5 s (as the simulator re-publishes its observation: the
+        navigator's best-effort volatile readers may miss a message sent as they match)."""
+        deadline = time.monotonic() + timeout
+        while not predicate() and time.monotonic() < deadline:
+            for publisher, msg in messages:
+                publisher.publish(msg)
+            spin_until(ros_node, predicate, 0.5)
+        return predicate()
+
     # A panorama with the wrong number of views is rejected with a log line; the node lives on.
     pano, odom = panorama_and_odometry(ros_node)
-    odom_pub.publish(odom)
     bad = Panorama(header=pano.header, hfov=pano.hfov, headings=pano.headings[:4],
                    rgb=pano.rgb[:4], depth=pano.depth[:4])
     instruction_pub.publish(String(data="walk straight ahead and stop"))
-    pano_pub.publish(bad)
-    assert spin_until(ros_node, lambda: "panorama rejected" in processes.log("navigator"), 60), \
-        processes.log("navigator")
+    assert until(lambda: "panorama rejected" in processes.log("navigator"),
+                 (odom_pub, odom), (pano_pub, bad)), processes.log("navigator")
     assert not stops
 
     pano, odom = panorama_and_odometry(ros_node)
-    odom_pub.publish(odom)
-    pano_pub.publish(pano)
-    assert spin_until(ros_node, lambda: stops and samples, 60), processes.log("navigator")
+    assert until(lambda: stops and samples, (odom_pub, odom), (pano_pub, pano)), \
+        processes.log("navigator")
+    spin_until(ros_node, lambda: False, 1.0)
+    assert len(stops) == 1, "one decision per panorama stamp, however often it comes"
     assert len(samples[-1].poses) == 6
     assert all(math.isfinite(p.position.x) and math.isfinite(p.position.y) for p in samples[-1].poses)
     if not stops[-1].stop:

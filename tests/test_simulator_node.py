@@ -6,8 +6,11 @@ import numpy as np
 import pytest
 from conftest import spin_until
 
+# republish_period 0: these tests count the panoramas (one per goal); re-publication is
+# test_qos's.
 SIM_ARGS = ("--ros-args", "-p", "split:=train", "-p", "auto_start:=false",
-            "-p", "width:=32", "-p", "height:=32", "-p", "max_steps:=60")
+            "-p", "width:=32", "-p", "height:=32", "-p", "max_steps:=60",
+            "-p", "republish_period:=0.0")
 
 
 class SimulatorProbe:

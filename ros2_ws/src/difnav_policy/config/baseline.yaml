@@ -9,4 +9,6 @@ baseline:
     seed: 0                   # random: seed of the draws
     oracle_timeout: 5.0       # oracle: seconds to wait for /oracle_waypoint before asking again
     max_panorama_age: 30.0    # panoramas older than this [s] are not decided on
-    sensor_qos: false         # best-effort, volatile subscriptions
+    sensor_reliability: best_effort  # panorama/odom readers: best_effort matches every publisher
+    sensor_durability: volatile     # volatile matches every publisher
+    sensor_qos: false         # true: best effort + volatile whatever the two above say

@@ -6,7 +6,9 @@ navigator:
     device: cpu                 # torch device: cpu or cuda
     num_samples: 0              # diffusion samples per decision (the medoid is executed); 0: the checkpoint's
     seed: -1                    # sampler seed, reseeded per instruction; -1 = not seeded
-    max_panorama_age: 30.0      # panoramas older than this [s] are not decided on
+    max_panorama_age: 30.0      # panoramas older than this [s] are not decided on once newer odometry is in
     max_instruction_chars: 2000 # longer instructions are rejected
-    sensor_qos: false           # best-effort, volatile subscriptions for a robot's camera and odometry
+    sensor_reliability: best_effort  # panorama/odom readers: best_effort matches every publisher; reliable: reliable ones only
+    sensor_durability: volatile # volatile matches every publisher; transient_local: transient-local ones only
+    sensor_qos: false           # true: best effort + volatile whatever the two above say (old command lines)
     idle_after_stop: true       # after a stop, wait for the next instruction

@@ -519,3 +519,19 @@ def test_expert_only_acts_on_a_first_panorama_that_came_before_the_episode(tmp_p
     assert len(rig.port.requests) == 1
     rig.start("e2", 9 * S)  # a panorama older than this episode: wait for its own
     assert len(rig.port.requests) == 1
+
+
+def test_a_republished_observation_is_recorded_and_acted_on_once(tmp_path):
+    """The lock-step simulator re-publishes its observation (the same stamp) while it waits for
+    a goal: the bag gets it once, and expert_only acts on it once."""
+    rig = Rig(tmp_path, alpha=1.0, expert_only=True)
+    rig.start(ns=5 * S)
+    rig.observe(6 * S)
+    asked = len(rig.port.requests)
+    assert asked == 1
+    rig.observe(6 * S)
+    rig.observe(6 * S)
+    assert rig.bag.topics.count("/panorama") == 1 and rig.bag.topics.count("/odom") == 1
+    assert len(rig.port.requests) == asked
+    rig.observe(7 * S, x=0.5)
+    assert rig.bag.topics.count("/panorama") == 2 and rig.bag.topics.count("/odom") == 2

@@ -21,5 +21,6 @@ simulator:
     frame_id: odom          # frame of odometry and accepted goals
     auto_start: true        # start the first episode without a /start_episode call
     auto_advance: false     # start the next episode when one ends
+    republish_period: 1.0   # lock-step: re-publish the current observation (same stamp) this often while waiting for a goal; 0: never
     mode: lockstep          # lockstep: /panorama per /waypoint_goal; robot: cmd_vel -> /clock, odom, cameras (simulator_robot.yaml)
     free_episodes: true     # an instruction other than the episode's own (a user's) gets a free episode: no goal, not scored

@@ -285,7 +285,11 @@ class DaggerExpert:
         self.waiting_since = None
 
     def on_panorama(self, data, stamp: int) -> None:
-        """data: the panorama as received (recorded as is); stamp: its header stamp [ns]."""
+        """data: the panorama as received (recorded as is); stamp: its header stamp [ns]. The
+        simulator's re-publication of the observation at hand (the same stamp) is a repeat:
+        neither recorded nor acted on."""
+        if stamp == self.panorama_stamp:
+            return
         self.recorder.record("/panorama", data)
         self.waiting_since = None
         self.panorama_stamp = stamp
@@ -293,6 +297,8 @@ class DaggerExpert:
             self._act_as_policy()
 
     def on_odometry(self, msg) -> None:
+        if self.odometry is not None and stamp_ns(msg.header) == stamp_ns(self.odometry.header):
+            return  # a re-publication (see on_panorama)
         self.odometry = msg
         self.recorder.record("/odom", msg)
         for key in [k for k, entry in self.pending.items() if not entry.asked]:

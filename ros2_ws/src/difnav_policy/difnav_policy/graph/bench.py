@@ -55,6 +55,15 @@ class Stalled(RuntimeError):
     """The closed loop stopped moving (no observation, no decision)."""
 
 
+def navigator_qos(sensor: bool) -> dict:
+    """The navigator's reader QoS of a run: --sensor-qos best effort + volatile (its default),
+    else reliable + transient local (the reliable rows of the tables, as before the default
+    changed)."""
+    if sensor:
+        return {"sensor_reliability": "best_effort", "sensor_durability": "volatile"}
+    return {"sensor_reliability": "reliable", "sensor_durability": "transient_local"}
+
+
 def profile_path() -> Path:
     from difnav_policy.resources import package_share_file
 
@@ -177,7 +186,7 @@ def bench_loop(args) -> dict:
             navigator = stack.start("navigator", "difnav_policy", "navigator",
                                     extra_args=DEBUG_NAVIGATOR,
                                     params={"checkpoint": str(checkpoint), "seed": args.seed,
-                                            "sensor_qos": bool(args.sensor_qos)})
+                                            **navigator_qos(args.sensor_qos)})
 
             def liveness():
                 stack.check()
@@ -426,7 +435,7 @@ def bench_flood(args) -> dict:
             navigator = stack.start("navigator", "difnav_policy", "navigator",
                                     extra_args=DEBUG_NAVIGATOR,
                                     params={"checkpoint": str(checkpoint), "seed": args.seed,
-                                            "sensor_qos": bool(args.sensor_qos),
+                                            **navigator_qos(args.sensor_qos),
                                             "idle_after_stop": False})
             common = ["--width", str(args.width), "--height", str(args.width)]
             if args.sensor_qos:

@@ -23,8 +23,7 @@ from difnav_policy.baselines.bounds import KINDS, OracleAnswer, OracleFailedErro
 from difnav_policy.nodes.conversions import pose_from_odometry
 from difnav_policy.nodes.outputs import DecisionPublishers, run_node
 from difnav_policy.nodes.pairing import PanoramaGate
-from difnav_policy.nodes.qos import (COMMAND_QOS, ODOM_QOS, ODOM_SENSOR_QOS, PANORAMA_QOS,
-                                     PANORAMA_SENSOR_QOS)
+from difnav_policy.nodes.qos import COMMAND_QOS, declare_sensor_qos, incompatible_qos_callbacks
 
 ORACLE_ATTEMPTS = 3
 
@@ -62,9 +61,7 @@ class BaselineNode(Node):
             "tries, then the episode is stopped with an error)", True))
         self.declare_parameter("max_panorama_age", 30.0, describe(
             "panoramas older than this [s] (by header stamp) are dropped; 0 disables", True))
-        self.declare_parameter("sensor_qos", False, describe(
-            "subscribe panoramas and odometry with sensor-data (best effort, volatile) QoS, for "
-            "robots; the simulator matches either"))
+        sensor_qos = declare_sensor_qos(self, describe)
 
         self.kind = self.get_parameter("kind").value
         if self.kind not in KINDS:
@@ -81,11 +78,11 @@ class BaselineNode(Node):
             raise ValueError(f"parameter 'oracle_timeout' must be > 0, got {self.oracle_timeout}")
 
         self.outputs = DecisionPublishers(self)
-        sensor = self.get_parameter("sensor_qos").value
-        self.create_subscription(Panorama, "panorama", self.on_panorama,
-                                 PANORAMA_SENSOR_QOS if sensor else PANORAMA_QOS)
-        self.create_subscription(Odometry, "odom", self.on_odometry,
-                                 ODOM_SENSOR_QOS if sensor else ODOM_QOS)
+        for msg_type, topic, callback in ((Panorama, "panorama", self.on_panorama),
+                                          (Odometry, "odom", self.on_odometry)):
+            self.create_subscription(msg_type, topic, callback, sensor_qos,
+                                     event_callbacks=incompatible_qos_callbacks(self, topic,
+                                                                                sensor_qos))
         self.create_subscription(String, "instruction", self.on_instruction, COMMAND_QOS)
         self.create_subscription(EpisodeResult, "episode_result", self.on_episode_result,
                                  COMMAND_QOS)

@@ -6,9 +6,13 @@ panorama (the newest only) and publishes /waypoint_goal (PoseStamped in the odom
 instruction resets the history and starts a new episode; after a stop the node waits for the
 next instruction. All names are remappable. The decision logic is difnav_policy.agent.
 
-Panoramas and odometry are read with depth 1 (the sensor QoS too), and a decision runs on the
-newest panorama only, each once: a stream faster than the decisions is thinned, never queued
-(`python -m difnav_policy.graph.bench flood` measures it). With `--log-level navigator:=debug`
+Panoramas and odometry are read best effort and volatile with depth 1 by default, which matches
+every publisher (reliable or best effort, volatile or transient local; parameters
+sensor_reliability and sensor_durability, difnav_sim.nodes.qos); a publisher that a chosen QoS
+cannot match is reported in one error line naming the fix. A decision runs on the newest
+panorama only, each once (a re-published panorama, the same stamp, is a repeat and ignored): a
+stream faster than the decisions is thinned, never queued (`python -m difnav_policy.graph.bench
+flood` measures it). With `--log-level navigator:=debug`
 every received panorama and every decision (the stamp and age of the panorama it used) is
 logged; on exit the node logs how many
 panoramas it received and how many decisions it made.
@@ -30,8 +34,7 @@ from difnav_policy.nodes.conversions import (InvalidPanoramaError, panorama_to_a
 from difnav_policy.nodes.outputs import DecisionPublishers, run_node
 from difnav_policy.nodes.pairing import PanoramaGate
 from difnav_policy.resources import default_checkpoint_path
-from difnav_policy.nodes.qos import (COMMAND_QOS, ODOM_QOS, ODOM_SENSOR_QOS, PANORAMA_QOS,
-                                     PANORAMA_SENSOR_QOS)
+from difnav_policy.nodes.qos import COMMAND_QOS, declare_sensor_qos, incompatible_qos_callbacks
 
 
 class NavigatorNode(Node):
@@ -48,12 +51,11 @@ class NavigatorNode(Node):
             description="seed of the diffusion sampler, reseeded per instruction so that an "
                         "episode does not depend on the ones before; -1: nondeterministic"))
         self.declare_parameter("max_panorama_age", 30.0, ParameterDescriptor(
-            description="panoramas older than this [s] (by header stamp) are dropped; 0 disables"))
+            description="panoramas older than this [s] (by header stamp) are dropped once newer "
+                        "odometry is in (the robot moved since); 0 disables"))
         self.declare_parameter("max_instruction_chars", 2000, ParameterDescriptor(
             description="longer instructions are truncated (the tokenizer keeps 80 tokens anyway)"))
-        self.declare_parameter("sensor_qos", False, ParameterDescriptor(
-            description="subscribe panoramas and odometry with sensor-data (best effort, "
-                        "volatile) QoS, for robots; the simulator matches either"))
+        sensor_qos = declare_sensor_qos(self, lambda text: ParameterDescriptor(description=text))
         self.declare_parameter("idle_after_stop", True, ParameterDescriptor(
             description="go idle after deciding to stop until the next instruction; false: keep "
                         "deciding on later panoramas until /episode_result (DAgger, where the "
@@ -71,11 +73,11 @@ class NavigatorNode(Node):
                                f"on {device}")
 
         self.outputs = DecisionPublishers(self)
-        sensor = self.get_parameter("sensor_qos").value
-        self.create_subscription(Panorama, "panorama", self.on_panorama,
-                                 PANORAMA_SENSOR_QOS if sensor else PANORAMA_QOS)
-        self.create_subscription(Odometry, "odom", self.on_odometry,
-                                 ODOM_SENSOR_QOS if sensor else ODOM_QOS)
+        for msg_type, topic, callback in ((Panorama, "panorama", self.on_panorama),
+                                          (Odometry, "odom", self.on_odometry)):
+            self.create_subscription(msg_type, topic, callback, sensor_qos,
+                                     event_callbacks=incompatible_qos_callbacks(self, topic,
+                                                                                sensor_qos))
         self.create_subscription(String, "instruction", self.on_instruction, COMMAND_QOS)
         # A simulator that ends the episode itself (max steps) says so here; the navigator then
         # waits for the next instruction instead of acting on the next episode's panorama.
@@ -125,6 +127,8 @@ class NavigatorNode(Node):
         self.decide()
 
     def on_panorama(self, msg: Panorama):
+        if self.panorama is not None and self.panorama.header.stamp == msg.header.stamp:
+            return  # a re-publication of the panorama at hand (the simulator's, for late joiners)
         self.panorama = msg
         self.panoramas_received += 1
         self.get_logger().debug(f"panorama_trace stamp={msg.header.stamp.sec}."

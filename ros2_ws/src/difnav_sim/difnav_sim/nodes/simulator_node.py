@@ -1,8 +1,10 @@
 """`ros2 run difnav_sim simulator`: the VLN-CE simulator as a ROS 2 node.
 
-Lock-step: exactly one /odom + /panorama after an episode starts and after each executed
-/waypoint_goal, so that training and evaluation are reproducible whatever the machine's speed;
-both are transient local, so a node that starts mid-episode still gets the current pair.
+Lock-step: exactly one observation (/odom + /panorama, one stamp) after an episode starts and
+after each executed /waypoint_goal, so that training and evaluation are reproducible whatever
+the machine's speed; both are transient local, and while waiting for the next goal the node
+re-publishes that observation with its stamp (republish_period, difnav_sim.nodes.republish), so
+a node that starts mid-episode still gets the current pair, with a volatile reader too.
 The agent walks to a goal's position and faces the way it walked; a goal at its own position
 turns it in place to the goal's orientation (discrete TURN actions).
 /stop (stop=true) ends the episode; every episode end publishes an EpisodeResult. Serves
@@ -47,6 +49,7 @@ from difnav_msgs.msg import EpisodeInfo, EpisodeResult, Panorama, StopDecision
 from difnav_msgs.srv import OracleWaypoint, StartEpisode
 from difnav_sim.nodes import messages
 from difnav_sim.nodes.qos import COMMAND_QOS, EPISODE_QOS, ODOM_QOS, PANORAMA_QOS
+from difnav_sim.nodes.republish import ObservationRepeater
 from difnav_sim.nodes.signals import StopSignals
 from difnav_sim.observation import DEFAULT_SPEC, ObservationSpec
 from difnav_sim.tasks.env import DEFAULT_MAX_STEPS as MAX_DECISIONS
@@ -169,6 +172,7 @@ class SimulatorNode(Node):
         self.instruction_sub = None  # made with the first episode (see the module docstring)
         self.free_count = 0
         self.observation_stamp = None  # header stamp of the last published observation
+        self.repeater = ObservationRepeater(self)  # republish_period (lock-step)
         self.auto_start_timer = None
         if mode == "robot":
             from difnav_sim.nodes.robot_mode import RobotMode
@@ -308,7 +312,9 @@ class SimulatorNode(Node):
         messages.fill_pose(odom.pose.pose, pose)
         self.odom_pub.publish(odom)
         body = Header(stamp=header.stamp, frame_id="base_link")
-        self.panorama_pub.publish(messages.panorama(Panorama, Image, frame, body))
+        panorama = messages.panorama(Panorama, Image, frame, body)
+        self.panorama_pub.publish(panorama)
+        self.repeater.published(odom, panorama)
 
     def on_goal(self, msg: PoseStamped):
         if not self.running:
