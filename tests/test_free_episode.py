@@ -19,7 +19,7 @@ def test_a_user_instruction_gets_a_free_episode_and_the_episodes_own_is_scored(
         processes, ros_node, tiny_dataset, tiny_checkpoint):
     from difnav_msgs.msg import EpisodeInfo, EpisodeResult
     from difnav_msgs.srv import StartEpisode
-    from difnav_sim.nodes.qos import EPISODE_QOS
+    from difnav_common.qos import EPISODE_QOS
     from rclpy.qos import QoSProfile, QoSReliabilityPolicy
     from std_msgs.msg import String
 

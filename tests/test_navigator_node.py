@@ -43,7 +43,7 @@ def test_navigator_publishes_goal_stop_and_every_sample(processes, ros_node, tin
     ros_node.create_subscription(PoseStamped, "waypoint_goal", goals.append, reliable)
     ros_node.create_subscription(StopDecision, "stop", stops.append, reliable)
     ros_node.create_subscription(PoseArray, "candidate_waypoints", samples.append, reliable)
-    from difnav_policy.nodes.qos import ODOM_QOS, PANORAMA_QOS
+    from difnav_common.qos import ODOM_QOS, PANORAMA_QOS
     pano_pub = ros_node.create_publisher(Panorama, "panorama", PANORAMA_QOS)
     odom_pub = ros_node.create_publisher(Odometry, "odom", ODOM_QOS)
     instruction_pub = ros_node.create_publisher(String, "instruction", reliable)

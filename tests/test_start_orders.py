@@ -152,7 +152,7 @@ def test_a_dagger_expert_that_starts_after_the_episode_began(processes, ros_node
     own: another one would get a free episode, which has no goal and so no expert labels."""
     from difnav_msgs.msg import EpisodeInfo
     from difnav_policy.data.bags import list_episode_bags, read_episode_bag
-    from difnav_sim.nodes.qos import EPISODE_QOS
+    from difnav_common.qos import EPISODE_QOS
 
     results = listen_for_results(ros_node)
     episodes = []

@@ -16,8 +16,12 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>difnav_msgs</exec_depend>
-  <!-- imported (observation codec, QoS, episodes, scenes) and launched (the simulator) -->
-  <exec_depend>difnav_sim</exec_depend>
+  <!-- the observation codec, QoS and signal handling every node shares -->
+  <exec_depend>difnav_common</exec_depend>
+  <!-- training, evaluation and DAgger collection drive the simulator (scenes, episodes, the
+       geodesic expert); the robot nodes (navigator, panorama_assembler, waypoint_follower)
+       never import it, so a robot install leaves it out (test_import_direction checks) -->
+  <test_depend>difnav_sim</test_depend>
 
   <!-- Python libraries with a rosdep key. The others have none and come from requirements.txt
        (pinned): torch (a CPU build), diffusers, rosbags (+ mcap), the encoder weight packages

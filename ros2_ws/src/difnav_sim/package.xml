@@ -16,6 +16,7 @@
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>difnav_msgs</exec_depend>
+  <exec_depend>difnav_common</exec_depend>
 
   <!-- Python libraries with a rosdep key (trimesh's is a pip key). embreex (the ray tracer) has
        none and comes from requirements.txt, as do the pinned versions of all of them. -->

@@ -19,7 +19,7 @@ from typing import Any
 
 import torch
 
-from difnav_sim.observation import ObservationSpec
+from difnav_common.observation import ObservationSpec
 
 from .model.config import DifNavConfig
 from .model.policy import DifNavPolicy

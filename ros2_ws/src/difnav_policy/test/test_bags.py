@@ -289,7 +289,7 @@ def test_panorama_validation():
     msg = numpy_to_panorama(p.rgb, p.depth, p.headings, 1.57, 10.0)
     arrays = panorama_to_numpy(msg)
     np.testing.assert_array_equal(arrays.rgb, p.rgb)
-    # The bag reader decodes with the nodes' codec (difnav_sim.observation): bgr8 is accepted.
+    # The bag reader decodes with the nodes' codec (difnav_common.observation): bgr8 is accepted.
     msg.rgb[3].encoding = "bgr8"
     np.testing.assert_array_equal(panorama_to_numpy(msg).rgb[3], p.rgb[3][..., ::-1])
     msg.rgb[3].encoding = "mono8"

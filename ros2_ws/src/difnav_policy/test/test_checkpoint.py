@@ -73,7 +73,7 @@ def test_incompatible_checkpoints(saved):
 
 def test_the_observation_a_checkpoint_expects(saved):
     from difnav_policy.checkpoint import observation_spec, read_checkpoint_observation
-    from difnav_sim.observation import DEFAULT_SPEC
+    from difnav_common.observation import DEFAULT_SPEC
 
     policy, path = saved
     spec = read_checkpoint_observation(path)

@@ -17,6 +17,8 @@ difnav_sim.tasks: TASK_ORDER; a task module imports only the task modules before
 """
 
 import ast
+import subprocess
+import sys
 import importlib.util
 from pathlib import Path
 
@@ -185,4 +187,30 @@ def test_the_checker_sees_relative_lazy_and_from_package_imports(tmp_path):
 
 def test_the_process_harness_takes_the_qos_profiles_from_their_home():
     runner = imported_modules(ROOT / "graph" / "runner.py")
-    assert "difnav_sim.nodes.qos" in runner and "difnav_policy.nodes.qos" not in runner
+    assert "difnav_common.qos" in runner
+
+
+ROBOT_NODES = ("difnav_policy.nodes.navigator_node", "difnav_policy.nodes.panorama_assembler_node",
+               "difnav_policy.nodes.waypoint_follower_node")
+
+
+def test_the_robot_nodes_import_with_the_simulator_absent():
+    """A robot installs difnav_msgs, difnav_common and difnav_policy: the navigator, assembler
+    and follower import (and the navigator loads the bundled checkpoint) with every difnav_sim
+    module made unimportable."""
+    probe = (
+        "import sys, importlib.abc\n"
+        "class NoSimulator(importlib.abc.MetaPathFinder):\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name.split('.')[0] == 'difnav_sim':\n"
+        "            raise ModuleNotFoundError(f'No module named {name!r} (robot install)', name=name)\n"
+        "sys.meta_path.insert(0, NoSimulator())\n"
+        f"for name in {ROBOT_NODES!r}:\n"
+        "    __import__(name)\n"
+        "from difnav_policy.checkpoint import load_checkpoint\n"
+        "from difnav_policy.resources import default_checkpoint_path\n"
+        "load_checkpoint(default_checkpoint_path())\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] == 'difnav_sim'))\n")
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert run.stdout.strip().splitlines()[-1] == "[]"

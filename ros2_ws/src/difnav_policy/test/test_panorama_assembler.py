@@ -42,7 +42,7 @@ def images(cameras, rgb_array, depth_array, depth_encoding="32FC1"):
 def test_views_follow_the_simulators_heading_convention():
     """The target rays are the renderer's (view i at i * 2 pi / V CCW, column 0 left, row 0 top)."""
     panorama = pytest.importorskip("difnav_sim.rendering.panorama")
-    observation = pytest.importorskip("difnav_sim.observation")
+    observation = pytest.importorskip("difnav_common.observation")
     view = ViewSpec(num_views=12, width=16, height=12, hfov=math.radians(90))
     ours = view.directions().reshape(-1, 3)
     theirs = panorama.view_directions(16, 12, 12, math.radians(90))

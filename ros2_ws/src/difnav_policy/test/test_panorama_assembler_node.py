@@ -156,7 +156,7 @@ def test_the_node_assembles_four_cameras_and_survives_bad_input(context, capfd):
                 (64, 64, "32FC1")
             assert rgb_image.step == 64 * 3 and depth_image.step == 64 * 4
         try:  # the observation contract's own decoder and check accept it (as the navigator)
-            from difnav_sim.observation import ObservationSpec, decode_panorama
+            from difnav_common.observation import ObservationSpec, decode_panorama
         except ImportError:
             pass
         else:
@@ -195,18 +195,20 @@ def test_the_node_assembles_four_cameras_and_survives_bad_input(context, capfd):
 
 
 def test_qos_matches_the_navigators_readers_and_any_camera_driver():
-    from difnav_policy.nodes import qos
+    from difnav_common import qos
 
     def compatible(publisher, reader):
         return qos_check_compatible(publisher, reader)[0] != QoSCompatibility.ERROR
 
-    out = assembler_node.PANORAMA_OUT_QOS
-    assert compatible(out, qos.PANORAMA_QOS) and compatible(out, qos.PANORAMA_SENSOR_QOS)
+    out = assembler_node.PANORAMA_QOS
+    for reliability in qos.SENSOR_RELIABILITY:
+        for durability in qos.SENSOR_DURABILITY:
+            assert compatible(out, qos.sensor_reader_qos(reliability, durability))
     for driver in (qos_profile_sensor_data,
                    QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE),
                    QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
                               durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)):
-        assert compatible(driver, assembler_node.SENSOR_QOS)
+        assert compatible(driver, assembler_node.CAMERA_QOS)
 
 
 def flatten(tree, prefix=""):

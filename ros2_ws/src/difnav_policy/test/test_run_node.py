@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from difnav_policy.nodes.outputs import run_node
+from difnav_common.signals import run_node
 
 
 # The scenario runs in its own process, which can be timed out. It starts with SIGINT's default
@@ -23,7 +23,7 @@ import json, os, signal, sys, time
 signal.signal(signal.SIGINT, signal.default_int_handler)
 from rclpy.node import Node
 from std_msgs.msg import String
-from difnav_policy.nodes.outputs import run_node
+from difnav_common.signals import run_node
 
 signum = int(sys.argv[1])
 published = []

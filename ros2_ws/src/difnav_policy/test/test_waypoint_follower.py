@@ -252,7 +252,7 @@ def test_the_pure_law():
 
 
 def test_the_follower_and_its_node_import_no_simulator():
-    """A robot installs difnav_msgs and difnav_policy only: importing the node must not pull in
+    """A robot installs difnav_msgs, difnav_common and difnav_policy only: importing the node must not pull in
     difnav_sim (nor the model: torch), directly or through another difnav_policy module."""
     root = Path(__file__).resolve().parents[1] / "difnav_policy"
     for path in (root / "robot" / "follower.py", root / "nodes" / "waypoint_follower_node.py"):

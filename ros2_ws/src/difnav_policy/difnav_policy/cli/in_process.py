@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from difnav_sim.observation import ObservationSpec
+from difnav_common.observation import ObservationSpec
 from difnav_sim.tasks.env import VLNCEEnv
 
 from ..agent import NavigatorAgent

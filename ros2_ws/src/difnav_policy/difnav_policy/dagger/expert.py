@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Protocol
 
-from difnav_sim.observation import pose_from_odometry, quaternion_from_yaw
+from difnav_common.observation import pose_from_odometry, quaternion_from_yaw
 
 from .mixing import Action, DaggerMixer, MixedDecision
 

@@ -62,7 +62,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Nodetype, Typestore
 
 # The observation codec's names stay importable from here (PanoramaArrays, yaw_from_quaternion).
-from difnav_sim.observation import (  # noqa: F401
+from difnav_common.observation import (  # noqa: F401
     PanoramaArrays,
     decode_panorama,
     encode_panorama,
@@ -239,13 +239,13 @@ def pose_msg(pose: Iterable[float], store: Typestore | None = None) -> Any:
 # Panorama <-> numpy
 
 
-# PanoramaArrays, the decoder and the encoder are difnav_sim.observation's, shared with the
+# PanoramaArrays, the decoder and the encoder are difnav_common.observation's, shared with the
 # simulator and the policy nodes: a bag holds exactly what the nodes publish and accept.
 
 
 def panorama_to_numpy(msg: Any, images: bool = True) -> PanoramaArrays:
     """Decode a difnav_msgs/Panorama (rgb8/bgr8 and 32FC1/16UC1 views, see
-    difnav_sim.observation.decode_panorama); ValueError on any inconsistency."""
+    difnav_common.observation.decode_panorama); ValueError on any inconsistency."""
     return decode_panorama(msg, images=images)
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from difnav_sim.observation import DEFAULT_SPEC
+from difnav_common.observation import DEFAULT_SPEC
 
 
 @dataclass

@@ -18,7 +18,7 @@ from difnav_policy.evaluation import report
 from difnav_policy.graph.params import checkpoint_observation, observation_fields, simulator_params
 from difnav_policy.graph.runner import run_episodes
 from difnav_policy.graph.stack import Stack
-from difnav_sim.observation import ObservationSpec
+from difnav_common.observation import ObservationSpec
 
 
 AGENTS = ("difnav", *BOUNDS)

@@ -159,7 +159,7 @@ def bench_loop(args) -> dict:
     from difnav_policy.episodes import select_episodes
     from difnav_policy.graph.params import checkpoint_observation, simulator_params
     from difnav_policy.graph.runner import EpisodeRunner
-    from difnav_sim.nodes.qos import COMMAND_QOS
+    from difnav_common.qos import COMMAND_QOS
 
     middleware = apply_middleware(args.middleware)
     checkpoint = default_checkpoint(args.checkpoint)
@@ -318,7 +318,7 @@ def run_publisher(args) -> int:
     from rclpy.node import Node
     from rclpy.qos import qos_profile_sensor_data
 
-    from difnav_sim.nodes.qos import COMMAND_QOS, ODOM_QOS, PANORAMA_QOS
+    from difnav_common.qos import COMMAND_QOS, ODOM_QOS, PANORAMA_QOS
 
     rclpy.init()
     node = Node("difnav_flood_publisher")
@@ -393,8 +393,8 @@ def run_counter(args) -> int:
     from difnav_msgs.msg import Panorama
     from rclpy.node import Node
 
-    from difnav_sim.nodes.qos import PANORAMA_QOS, PANORAMA_SENSOR_QOS
-    from difnav_sim.nodes.signals import StopSignals
+    from difnav_common.qos import PANORAMA_QOS, PANORAMA_SENSOR_QOS
+    from difnav_common.signals import StopSignals
 
     rclpy.init()
     signals = StopSignals()
@@ -423,7 +423,7 @@ def bench_flood(args) -> dict:
     from rclpy.node import Node
     from std_msgs.msg import String
 
-    from difnav_sim.nodes.qos import COMMAND_QOS
+    from difnav_common.qos import COMMAND_QOS
 
     middleware = apply_middleware(args.middleware)
     checkpoint = default_checkpoint(args.checkpoint)

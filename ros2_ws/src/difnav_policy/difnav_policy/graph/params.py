@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from difnav_sim.observation import ObservationSpec
+from difnav_common.observation import ObservationSpec
 
 # Decisions per episode of the discrete baseline (0.25 m / 15 degree actions) when --max-steps
 # is 0: four times DifNav's 75, so its path budget (up to 75 m straight ahead) exceeds DifNav's

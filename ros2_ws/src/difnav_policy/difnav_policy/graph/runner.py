@@ -58,7 +58,7 @@ class EpisodeRunner:
 
         from difnav_msgs.msg import EpisodeResult
         from difnav_msgs.srv import StartEpisode
-        from difnav_sim.nodes.qos import COMMAND_QOS
+        from difnav_common.qos import COMMAND_QOS
 
         self.rclpy = rclpy
         self.context = None

@@ -21,9 +21,10 @@ from difnav_msgs.msg import EpisodeResult, Panorama
 from difnav_msgs.srv import OracleWaypoint
 from difnav_policy.baselines.bounds import KINDS, OracleAnswer, OracleFailedError, make_rule
 from difnav_policy.nodes.conversions import pose_from_odometry
-from difnav_policy.nodes.outputs import DecisionPublishers, run_node
+from difnav_common.signals import run_node
+from difnav_policy.nodes.outputs import DecisionPublishers
 from difnav_policy.nodes.pairing import PanoramaGate
-from difnav_policy.nodes.qos import COMMAND_QOS, declare_sensor_qos, incompatible_qos_callbacks
+from difnav_common.qos import COMMAND_QOS, declare_sensor_qos, incompatible_qos_callbacks
 
 ORACLE_ATTEMPTS = 3
 

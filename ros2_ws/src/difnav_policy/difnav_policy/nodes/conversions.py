@@ -1,11 +1,11 @@
 """ROS message <-> numpy conversions for the policy nodes, with the validation the navigator needs.
 
-The codec itself is difnav_sim.observation (one home for the observation contract, shared with
+The codec itself is difnav_common.observation (one home for the observation contract, shared with
 the simulator and the episode bags); this module keeps the names the nodes import. Free of
 rclpy (messages are duck-typed) so it is testable without a ROS graph.
 """
 
-from difnav_sim.observation import (  # noqa: F401  (re-exported for the nodes)
+from difnav_common.observation import (  # noqa: F401  (re-exported for the nodes)
     InvalidPanoramaError,
     ObservationSpec,
     decode_panorama,

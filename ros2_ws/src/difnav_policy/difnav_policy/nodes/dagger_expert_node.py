@@ -23,8 +23,8 @@ from difnav_policy.dagger.expert import (LIVE_SETTINGS, DaggerExpert, DecisionOu
                                          ExpertSettings, OracleReply, StopOutput,
                                          default_bag_dir, stamp_ns)
 from difnav_policy.dagger.mixing import Action
-from difnav_policy.nodes.outputs import run_node
-from difnav_policy.nodes.qos import COMMAND_QOS, EPISODE_QOS, ODOM_QOS, PANORAMA_QOS
+from difnav_common.signals import run_node
+from difnav_common.qos import COMMAND_QOS, EPISODE_QOS, ODOM_QOS, PANORAMA_QOS
 
 
 def parameters():

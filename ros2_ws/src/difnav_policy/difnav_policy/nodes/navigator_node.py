@@ -8,7 +8,7 @@ next instruction. All names are remappable. The decision logic is difnav_policy.
 
 Panoramas and odometry are read best effort and volatile with depth 1 by default, which matches
 every publisher (reliable or best effort, volatile or transient local; parameters
-sensor_reliability and sensor_durability, difnav_sim.nodes.qos); a publisher that a chosen QoS
+sensor_reliability and sensor_durability, difnav_common.qos); a publisher that a chosen QoS
 cannot match is reported in one error line naming the fix. A decision runs on the newest
 panorama only, each once (a re-published panorama, the same stamp, is a repeat and ignored): a
 stream faster than the decisions is thinned, never queued (`python -m difnav_policy.graph.bench
@@ -31,10 +31,11 @@ from difnav_policy.agent import InvalidObservationError, NavigatorAgent, episode
 from difnav_policy.checkpoint import CheckpointError, load_checkpoint
 from difnav_policy.nodes.conversions import (InvalidPanoramaError, panorama_to_arrays,
                                              pose_from_odometry)
-from difnav_policy.nodes.outputs import DecisionPublishers, run_node
+from difnav_common.signals import run_node
+from difnav_policy.nodes.outputs import DecisionPublishers
 from difnav_policy.nodes.pairing import PanoramaGate
 from difnav_policy.resources import default_checkpoint_path
-from difnav_policy.nodes.qos import COMMAND_QOS, declare_sensor_qos, incompatible_qos_callbacks
+from difnav_common.qos import COMMAND_QOS, declare_sensor_qos, incompatible_qos_callbacks
 
 
 class NavigatorNode(Node):

@@ -1,20 +1,16 @@
-"""What every decision-making node (navigator, baselines) publishes, and how the nodes run.
+"""What every decision-making node (navigator, baselines) publishes.
 
 One decision gives /candidate_waypoints (every sample), /stop (every decision) and, unless it
 stops, /waypoint_goal, all stamped alike in the odometry frame.
 """
 
 import math
-import sys
 
-import rclpy
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped
-from rclpy.signals import SignalHandlerOptions
 
+from difnav_common.qos import COMMAND_QOS
 from difnav_msgs.msg import StopDecision
-from difnav_sim.nodes.signals import StopSignals
 from difnav_policy.nodes.conversions import set_yaw
-from difnav_policy.nodes.qos import COMMAND_QOS
 
 
 def _heading(xyz, pose) -> float:
@@ -55,29 +51,3 @@ class DecisionPublishers:
             float(v) for v in waypoint)
         set_yaw(goal.pose.orientation, heading if math.isfinite(heading) else _heading(waypoint, pose))
         self.goal.publish(goal)
-
-
-def run_node(factory, prog: str, startup_errors=(ValueError,), on_exit=None) -> int:
-    """rclpy.init, build the node (a startup error is one clear line and exit code 2), spin until
-    SIGINT/SIGTERM, clean up (on_exit(node) may still publish); a stop by a signal exits 0."""
-    rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
-    signals = StopSignals()
-    try:
-        node = factory()
-    except startup_errors as error:
-        signals.restore()
-        print(f"{prog}: cannot start: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    except KeyboardInterrupt:
-        signals.restore()
-        rclpy.try_shutdown()
-        return 0
-    try:
-        signals.spin(node)
-    finally:
-        if on_exit is not None:
-            on_exit(node)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0

@@ -3,7 +3,7 @@
 Thin ROS wrapper around difnav_policy.robot.assembler (the geometry, the precomputed maps, the
 fill and coverage conventions) and difnav_policy.robot.sync (an approximate-time synchroniser in
 plain Python: message_filters is not in the pip wheels). Imports no difnav_sim: a robot installs
-difnav_msgs and difnav_policy only.
+difnav_msgs, difnav_common and difnav_policy only.
 
 Modes (parameter `mode`):
 - cameras: N pinhole cameras named by `cameras`; each has a colour stream, an optional depth
@@ -34,34 +34,24 @@ from __future__ import annotations
 import array
 import math
 import re
-import signal
-import sys
 import time
 import traceback
 
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Float32MultiArray, MultiArrayDimension
 
+from difnav_common.qos import CAMERA_QOS, PANORAMA_QOS, STATUS_QOS
+from difnav_common.signals import run_node
 from difnav_msgs.msg import Panorama
 from difnav_policy.robot.assembler import (AssemblerInputError, CameraPose, EquirectCamera,
                                            PinholeCamera, SourceCamera, SourceImage, ViewSpec,
                                            build_maps)
 from difnav_policy.robot.sync import ApproximateTimeSync
 
-SENSOR_QOS = QoSProfile(depth=5, history=QoSHistoryPolicy.KEEP_LAST,
-                        reliability=QoSReliabilityPolicy.BEST_EFFORT,
-                        durability=QoSDurabilityPolicy.VOLATILE)
-PANORAMA_OUT_QOS = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
-                              reliability=QoSReliabilityPolicy.RELIABLE,
-                              durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
 LOG_PERIOD = 5.0  # seconds between two log lines of one kind
 NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 
@@ -151,19 +141,17 @@ class PanoramaAssemblerNode(Node):
         self.last_published = time.monotonic()
         self.started = time.monotonic()
 
-        self.publisher = self.create_publisher(Panorama, "panorama", PANORAMA_OUT_QOS)
+        self.publisher = self.create_publisher(Panorama, "panorama", PANORAMA_QOS)
         self.coverage_publisher = self.create_publisher(
-            Float32MultiArray, "~/coverage",
-            QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
-                       durability=QoSDurabilityPolicy.TRANSIENT_LOCAL))
+            Float32MultiArray, "~/coverage", STATUS_QOS)
         for stream in self.streams:
             self.create_subscription(Image, stream.topic,
                                      lambda msg, s=stream: self._guarded(self._on_image, s, msg),
-                                     SENSOR_QOS)
+                                     CAMERA_QOS)
             if stream.info_topic:
                 self.create_subscription(
                     CameraInfo, stream.info_topic,
-                    lambda msg, s=stream: self._guarded(self._on_info, s, msg), SENSOR_QOS)
+                    lambda msg, s=stream: self._guarded(self._on_info, s, msg), CAMERA_QOS)
         self.create_timer(LOG_PERIOD, lambda: self._guarded(self._report, None, None))
         lines = [f"{s.label}" + (f", CameraInfo {s.info_topic}" if s.info_topic else "")
                  for s in self.streams]
@@ -406,76 +394,12 @@ class PanoramaAssemblerNode(Node):
                           f"{self.slop:g} s?")
 
 
-# ----------------------------------------------------------------------------------------------
-# Running: SIGINT / SIGTERM handled here, not by rclpy (whose handlers invalidate the context at
-# once, from another thread, so a callback publishing then dies with a traceback). A signal
-# during startup stops at once; one while spinning lets the running callback finish and the
-# cleanup run; a second one acts as if these handlers were not there.
-
-_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-
-class _StopSignals:
-    def __init__(self):
-        self.received = None
-        # A signal ignored from the start (SIGINT of a background job) stays ignored.
-        self.previous = {s: signal.getsignal(s) for s in _SIGNALS
-                         if signal.getsignal(s) is not signal.SIG_IGN}
-        self._install(self._interrupt)
-
-    def _install(self, handler):
-        for number in self.previous:
-            signal.signal(number, handler)
-
-    @staticmethod
-    def _interrupt(number, frame):
-        raise KeyboardInterrupt
-
-    def _request(self, number, frame):
-        self.received = number
-        self.restore()
-
-    def restore(self):
-        for number, handler in self.previous.items():
-            signal.signal(number, signal.SIG_DFL if handler is None else handler)
-
-    def spin(self, node, period: float = 0.1) -> None:
-        self._install(self._request)
-        executor = SingleThreadedExecutor(context=node.context)
-        executor.add_node(node)
-        try:
-            while self.received is None and executor.context.ok():
-                executor.spin_once(timeout_sec=period)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        finally:
-            self.restore()
-            executor.remove_node(node)
-
-
 def main(argv=None) -> int:
-    rclpy.init(args=sys.argv if argv is None else argv,
-               signal_handler_options=SignalHandlerOptions.NO)
-    signals = _StopSignals()
-    try:
-        node = PanoramaAssemblerNode()
-    except (ValueError, AssemblerInputError, ParameterException) as error:
-        signals.restore()
-        print(f"panorama_assembler: cannot start: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    except KeyboardInterrupt:
-        signals.restore()
-        rclpy.try_shutdown()
-        return 0
-    try:
-        signals.spin(node)
-    finally:
+    def log_total(node):
         node.get_logger().info(f"stopping: {node.published} panoramas published")
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(PanoramaAssemblerNode, "panorama_assembler",
+                    (ValueError, AssemblerInputError, ParameterException), on_exit=log_total, argv=argv)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

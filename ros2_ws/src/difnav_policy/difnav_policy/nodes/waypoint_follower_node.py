@@ -23,40 +23,26 @@ The command is zero, at once:
 QoS: /odom best effort + volatile, so it matches every odometry publisher (reliable or best
 effort, volatile or transient local); /waypoint_goal and /stop reliable (the navigator's command
 QoS); /cmd_vel reliable, keep last 1 (matches reliable and best-effort subscribers).
-Imports neither difnav_sim nor the model: a robot installs difnav_msgs and difnav_policy only.
+Imports neither difnav_sim nor the model: a robot installs difnav_msgs, difnav_common and difnav_policy only.
 """
 
 import math
-import signal
-import sys
 
-import rclpy
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
+from difnav_common.qos import CMD_VEL_PUBLISHER_QOS, COMMAND_QOS, GOAL_QOS, sensor_reader_qos
+from difnav_common.signals import run_node
 from difnav_msgs.msg import StopDecision
 from difnav_policy.robot.follower import (ALIGNING, CLOCK_RESET, DRIVING, GOAL_TIMEOUT, IDLE,
                                           MOVING, NO_ODOMETRY, REACHED, ROTATING, STALE_ODOMETRY,
                                           FollowerConfig, Goal, Pose2D, WaypointFollower,
                                           yaw_from_quaternion)
 
-ODOM_QOS = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
-                      reliability=QoSReliabilityPolicy.BEST_EFFORT,
-                      durability=QoSDurabilityPolicy.VOLATILE)
-GOAL_QOS = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
-                      reliability=QoSReliabilityPolicy.RELIABLE,
-                      durability=QoSDurabilityPolicy.VOLATILE)
-STOP_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
-CMD_VEL_QOS = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
-                         reliability=QoSReliabilityPolicy.RELIABLE,
-                         durability=QoSDurabilityPolicy.VOLATILE)
 
 # Parameter -> description; the controller's parameters are FollowerConfig's fields.
 CONTROLLER_PARAMETERS = {
@@ -125,11 +111,12 @@ class WaypointFollowerNode(Node):
         self.last_tick = None
         self.last_mode = None
         self.zero_published = False  # the latest /cmd_vel published was zero
-        self.cmd_vel = self.create_publisher(Twist, "cmd_vel", CMD_VEL_QOS)
+        self.cmd_vel = self.create_publisher(Twist, "cmd_vel", CMD_VEL_PUBLISHER_QOS)
         self.goal_sub = self.create_subscription(PoseStamped, "waypoint_goal", self.on_goal,
                                                  GOAL_QOS)
-        self.odom_sub = self.create_subscription(Odometry, "odom", self.on_odometry, ODOM_QOS)
-        self.stop_sub = self.create_subscription(StopDecision, "stop", self.on_stop, STOP_QOS)
+        self.odom_sub = self.create_subscription(Odometry, "odom", self.on_odometry,
+                                                 sensor_reader_qos())
+        self.stop_sub = self.create_subscription(StopDecision, "stop", self.on_stop, COMMAND_QOS)
         self.timer = self.create_timer(self.period, self.on_timer)
         c = self.config
         self.get_logger().info(
@@ -271,76 +258,14 @@ class WaypointFollowerNode(Node):
             pass
 
 
-class _StopSignals:
-    """SIGINT/SIGTERM handled here, not by rclpy (whose handlers invalidate the context at once,
-    so the shutdown zero could not be published): a signal while spinning ends the spin after
-    the running callback, the cleanup publishes with a valid context, and a second signal acts
-    as if this handler were not there. A signal ignored from the start (SIGINT of a background
-    job) stays ignored. The same as difnav_sim.nodes.signals.StopSignals, which a robot-side
-    node cannot import."""
-
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-    def __init__(self):
-        self.received = None
-        self.previous = {s: signal.getsignal(s) for s in self.SIGNALS
-                         if signal.getsignal(s) is not signal.SIG_IGN}
-        self._install(self._interrupt)
-
-    def _install(self, handler):
-        for number in self.previous:
-            signal.signal(number, handler)
-
-    def _interrupt(self, number, frame):
-        raise KeyboardInterrupt
-
-    def _request(self, number, frame):
-        self.received = number
-        self.restore()
-
-    def restore(self):
-        for number, handler in self.previous.items():
-            signal.signal(number, signal.SIG_DFL if handler is None else handler)
-
-    def spin(self, node, period: float = 0.1) -> None:
-        self._install(self._request)
-        executor = SingleThreadedExecutor(context=node.context)
-        executor.add_node(node)
-        try:
-            while self.received is None and executor.context.ok():
-                executor.spin_once(timeout_sec=period)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        finally:
-            self.restore()
-            executor.remove_node(node)
-
-
 def main(argv=None):
-    rclpy.init(args=sys.argv if argv is None else argv,
-               signal_handler_options=SignalHandlerOptions.NO)
-    signals = _StopSignals()
-    try:
-        node = WaypointFollowerNode()
-    except (ValueError, ParameterException) as error:
-        signals.restore()
-        print(f"waypoint_follower: cannot start: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    except KeyboardInterrupt:
-        signals.restore()
-        rclpy.try_shutdown()
-        return 0
-    try:
-        signals.spin(node)
-    finally:
+    def publish_zero(node):
         if node.context.ok():
             node.publish_zero_and_wait()
             node.get_logger().info("shutdown: zero velocity published")
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(WaypointFollowerNode, "waypoint_follower", (ValueError, ParameterException),
+                    on_exit=publish_zero, argv=argv)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

@@ -1,11 +1,11 @@
 """A robot's cameras -> the policy's panorama: N pinhole RGB(-D) cameras (or one equirectangular
 360 camera) on base_link reprojected into the checkpoint's pinhole views. Plain Python and numpy:
-no rclpy, no difnav_sim (a robot installs difnav_msgs and difnav_policy only); the
+no rclpy, no difnav_sim (a robot installs difnav_msgs, difnav_common and difnav_policy only); the
 `panorama_assembler` node (difnav_policy.nodes.panorama_assembler_node) only translates
 messages to and from it.
 
 The target views (ViewSpec) follow the simulator's renderer exactly (difnav_sim.rendering.panorama
-and difnav_sim.observation.ObservationSpec, restated here because a robot has no difnav_sim):
+and difnav_common.observation.ObservationSpec, restated here because a robot has no difnav_sim):
 view i looks at heading i * 2 pi / num_views counter-clockwise from base_link +x (so view i+1 is
 to the left of view i; view 0 looks forward, view num_views/4 left); row 0 is the top, column 0
 the left; pixel centres sit at (k + 0.5) - size / 2 focal units off the optical axis with

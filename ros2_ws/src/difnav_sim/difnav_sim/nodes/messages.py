@@ -1,6 +1,6 @@
 """numpy/core objects -> rclpy messages for the simulator node (duck-typed message classes).
 
-The Panorama codec and the pose helpers live in difnav_sim.observation (one home for the
+The Panorama codec and the pose helpers live in difnav_common.observation (one home for the
 observation contract); this module adapts rclpy's message classes to its factories.
 """
 
@@ -8,7 +8,7 @@ import array
 
 import numpy as np
 
-from difnav_sim.observation import (  # noqa: F401  (fill_pose, the yaw helpers: for the node)
+from difnav_common.observation import (  # noqa: F401  (fill_pose, the yaw helpers: for the node)
     encode_image,
     encode_panorama,
     fill_pose,
@@ -42,7 +42,7 @@ def panorama_factory(panorama_cls):
 
 
 def image(image_cls, array_: np.ndarray, encoding: str, header):
-    """One view as an rclpy sensor_msgs/Image (see difnav_sim.observation.encode_image)."""
+    """One view as an rclpy sensor_msgs/Image (see difnav_common.observation.encode_image)."""
     return encode_image(array_, encoding, header, image_factory(image_cls))
 
 

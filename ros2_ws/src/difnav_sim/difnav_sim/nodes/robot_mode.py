@@ -38,14 +38,13 @@ from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
 from difnav_sim.nodes import messages
-from difnav_sim.nodes.qos import COMMAND_QOS
+from difnav_common.qos import COMMAND_QOS, CMD_VEL_READER_QOS, ROBOT_SENSOR_QOS
 from difnav_sim.rendering.cameras import CAMERA_HEIGHT, CameraSpec
 from difnav_sim.robot_mode import NS, SECONDS_PER_DECISION, Pacer, RobotConfig, RobotSim
 
@@ -54,15 +53,6 @@ FOUR_CAMERAS = ["front", "left", "back", "right"]
 LOG_PERIOD = 10.0  # wall seconds between two rate reports
 # Camera streams and /clock: keep the newest only; reliable publishers match reliable and
 # best-effort readers alike (the panorama_assembler reads best effort).
-SENSOR_OUT_QOS = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
-                            reliability=QoSReliabilityPolicy.RELIABLE,
-                            durability=QoSDurabilityPolicy.VOLATILE)
-CLOCK_QOS = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
-                       reliability=QoSReliabilityPolicy.RELIABLE,
-                       durability=QoSDurabilityPolicy.VOLATILE)
-CMD_VEL_QOS = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
-                         reliability=QoSReliabilityPolicy.BEST_EFFORT,
-                         durability=QoSDurabilityPolicy.VOLATILE)
 
 
 def stamp(time_ns: int):
@@ -79,7 +69,7 @@ class _Camera:
         for kind, topic in topics.items():
             if topic:
                 message = CameraInfo if kind.endswith("info") else Image
-                self.publishers[kind] = node.create_publisher(message, topic, SENSOR_OUT_QOS)
+                self.publishers[kind] = node.create_publisher(message, topic, ROBOT_SENSOR_QOS)
         self.topics = {k: t for k, t in topics.items() if t}
         self.info = None
         if spec.model == "pinhole":
@@ -151,8 +141,8 @@ class RobotMode:
         self.sim = RobotSim(node.env, [c.spec for c in self.cameras], config)
         self.pacer = Pacer(config.physics_step, factor)
         self.frame_id = node.frame_id
-        self.clock_pub = node.create_publisher(ClockMsg, "/clock", CLOCK_QOS)
-        node.create_subscription(Twist, "cmd_vel", self.on_cmd_vel, CMD_VEL_QOS)
+        self.clock_pub = node.create_publisher(ClockMsg, "/clock", ROBOT_SENSOR_QOS)
+        node.create_subscription(Twist, "cmd_vel", self.on_cmd_vel, CMD_VEL_READER_QOS)
         node.create_subscription(PoseStamped, "waypoint_goal", self.on_goal, COMMAND_QOS)
         if node.get_parameter("use_sim_time").value:
             log.warning("use_sim_time is true, but in robot mode the simulator is the clock: its "

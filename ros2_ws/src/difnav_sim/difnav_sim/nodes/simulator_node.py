@@ -48,10 +48,10 @@ from std_msgs.msg import Header, String
 from difnav_msgs.msg import EpisodeInfo, EpisodeResult, Panorama, StopDecision
 from difnav_msgs.srv import OracleWaypoint, StartEpisode
 from difnav_sim.nodes import messages
-from difnav_sim.nodes.qos import COMMAND_QOS, EPISODE_QOS, ODOM_QOS, PANORAMA_QOS
+from difnav_common.qos import COMMAND_QOS, EPISODE_QOS, ODOM_QOS, PANORAMA_QOS
 from difnav_sim.nodes.republish import ObservationRepeater
-from difnav_sim.nodes.signals import StopSignals
-from difnav_sim.observation import DEFAULT_SPEC, ObservationSpec
+from difnav_common.signals import StopSignals
+from difnav_common.observation import DEFAULT_SPEC, ObservationSpec
 from difnav_sim.tasks.env import DEFAULT_MAX_STEPS as MAX_DECISIONS
 from difnav_sim.tasks.env import (FREE_EPISODE_PREFIX, EpisodeNotFoundError, InvalidGoalError,
                                   NoGoalError, VLNCEEnv)

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..observation import DEFAULT_SPEC
+from difnav_common.observation import DEFAULT_SPEC
 from .panorama import PanoramaRenderer, _Tracer, mesh_tables
 
 MODELS = ("pinhole", "equirect")

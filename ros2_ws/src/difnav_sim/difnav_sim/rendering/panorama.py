@@ -27,7 +27,7 @@ import trimesh
 from embreex import rtcore_scene
 from embreex.mesh_construction import TriangleMesh
 
-from ..observation import DEFAULT_SPEC
+from difnav_common.observation import DEFAULT_SPEC
 from .strip import AMBIENT, StripLayout, StripTracer  # AMBIENT: the share a surface shows edge-on
 
 MISS_COLOUR = np.zeros(3, dtype=np.float32)

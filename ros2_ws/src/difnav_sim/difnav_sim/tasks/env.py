@@ -24,7 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..observation import DEFAULT_SPEC
+from difnav_common.observation import DEFAULT_SPEC
 from .episode import Episode, R2RDataset, load_r2r
 from .metrics import EpisodeMetrics, compute_metrics, trajectory_length
 

@@ -1,5 +1,5 @@
 """QoS profiles of the DifNav streams, chosen per stream: the one home for the simulator and
-the policy nodes (difnav_policy.nodes.qos re-exports them), and the readers' QoS parameters.
+the policy nodes (difnav_common.qos re-exports them), and the readers' QoS parameters.
 
 Publishers of panoramas and odometry (the simulator's): reliable, transient local, keep the
 newest only. Readers (the navigator and the baselines, by default): best effort and volatile,
@@ -35,8 +35,28 @@ ODOM_SENSOR_QOS = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
                              reliability=QoSReliabilityPolicy.BEST_EFFORT,
                              durability=QoSDurabilityPolicy.VOLATILE)
 COMMAND_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
+# Episode results and a node's status figures (the assembler's coverage): the newest, latched.
 EPISODE_QOS = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
                          durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
+STATUS_QOS = EPISODE_QOS
+
+# Robot streams. Camera images and CameraInfo are read best effort and volatile (matches every
+# driver) with depth 5, so that the assembler's stamp synchroniser can pair the views of one
+# moment; the robot-mode simulator publishes them (and odometry) reliable and volatile, as
+# drivers and diff-drive controllers do. /waypoint_goal for a follower: reliable, volatile, keep
+# the newest. cmd_vel: the follower publishes reliable (matches every subscriber), the simulator
+# reads best effort (matches every publisher), the newest only.
+CAMERA_QOS = QoSProfile(depth=5, history=QoSHistoryPolicy.KEEP_LAST,
+                        reliability=QoSReliabilityPolicy.BEST_EFFORT,
+                        durability=QoSDurabilityPolicy.VOLATILE)
+ROBOT_SENSOR_QOS = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
+                              reliability=QoSReliabilityPolicy.RELIABLE,
+                              durability=QoSDurabilityPolicy.VOLATILE)
+GOAL_QOS = ROBOT_SENSOR_QOS
+CMD_VEL_PUBLISHER_QOS = ROBOT_SENSOR_QOS
+CMD_VEL_READER_QOS = QoSProfile(depth=1, history=QoSHistoryPolicy.KEEP_LAST,
+                                reliability=QoSReliabilityPolicy.BEST_EFFORT,
+                                durability=QoSDurabilityPolicy.VOLATILE)
 
 # The readers' parameters: value -> policy. The first of each is the default (matches everything).
 SENSOR_RELIABILITY = {"best_effort": QoSReliabilityPolicy.BEST_EFFORT,

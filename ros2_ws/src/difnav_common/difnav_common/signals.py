@@ -6,12 +6,15 @@ callback that is publishing then dies with "publisher's context is invalid" (a t
 status 1) and the final EpisodeResult of a running episode cannot be published. Here a signal
 during startup stops it at once, one while spinning lets the running callback finish and the
 cleanup run with a valid context, and a second one acts as if this handler were not there.
-rclpy.init must get SignalHandlerOptions.NO.
+rclpy.init must get SignalHandlerOptions.NO; run_node does all of it for a node's main.
 """
 
 import signal
+import sys
 
+import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
 
 
 class StopSignals:
@@ -53,3 +56,30 @@ class StopSignals:
         finally:
             self.restore()
             executor.remove_node(node)
+
+
+def run_node(factory, prog: str, startup_errors=(ValueError,), on_exit=None, argv=None) -> int:
+    """A node process's main: rclpy.init, build the node (a startup error is one clear line and
+    exit code 2), spin until SIGINT/SIGTERM, clean up (on_exit(node) may still publish: the
+    context is valid unless something else shut it down); a stop by a signal exits 0."""
+    rclpy.init(args=sys.argv if argv is None else argv, signal_handler_options=SignalHandlerOptions.NO)
+    signals = StopSignals()
+    try:
+        node = factory()
+    except startup_errors as error:
+        signals.restore()
+        print(f"{prog}: cannot start: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    except KeyboardInterrupt:
+        signals.restore()
+        rclpy.try_shutdown()
+        return 0
+    try:
+        signals.spin(node)
+    finally:
+        if on_exit is not None:
+            on_exit(node)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

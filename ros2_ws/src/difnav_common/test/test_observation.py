@@ -6,7 +6,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from difnav_sim.observation import (
+from difnav_common.observation import (
     DEFAULT_SPEC,
     DEPTH_ENCODINGS,
     RGB_ENCODINGS,
