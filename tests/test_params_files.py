@@ -76,3 +76,23 @@ def test_params_file_states_the_defaults_and_is_applied(name, tiny_dataset, tmp_
 
         node.destroy_node()
         rclpy.try_shutdown()
+
+
+def test_the_robot_navigator_file_is_applied(tmp_path):
+    """navigator_robot.yaml: declared parameters only, described, and it switches the
+    navigator to asynchronous decisions."""
+    path = SRC / "difnav_policy" / "config" / "navigator_robot.yaml"
+    shipped = yaml.safe_load(path.read_text())["navigator"]["ros__parameters"]
+    node = build("navigator", path)
+    try:
+        for key, value in shipped.items():
+            assert node.has_parameter(key), f"{path.name}: {key} is not a parameter of navigator"
+            assert node.describe_parameter(key).description, key
+            declared = node.get_parameter(key).value
+            assert declared == pytest.approx(value) if isinstance(value, float) else declared == value, key
+        assert node.arrival is not None and node.arrival.config.tolerance == pytest.approx(0.25)
+    finally:
+        import rclpy
+
+        node.destroy_node()
+        rclpy.try_shutdown()

@@ -11,4 +11,8 @@ navigator:
     sensor_reliability: best_effort  # panorama/odom readers: best_effort matches every publisher; reliable: reliable ones only
     sensor_durability: volatile # volatile matches every publisher; transient_local: transient-local ones only
     sensor_qos: false           # true: best effort + volatile whatever the two above say (old command lines)
+    decision_mode: lockstep     # lockstep: every new panorama; async: wait for arrival (navigator_robot.yaml)
+    arrival_tolerance: 0.25     # async: [m] odometry this close to the waypoint counts as arrived
+    arrival_timeout: 30.0       # async: [s] after this the robot counts as arrived wherever it is
+    no_progress_timeout: 5.0    # async: [s] no 5 cm closer for this long counts as arrived
     idle_after_stop: true       # after a stop, wait for the next instruction

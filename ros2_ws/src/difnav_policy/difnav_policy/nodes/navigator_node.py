@@ -16,6 +16,14 @@ flood` measures it). With `--log-level navigator:=debug`
 every received panorama and every decision (the stamp and age of the panorama it used) is
 logged; on exit the node logs how many
 panoramas it received and how many decisions it made.
+
+Decision modes (parameter decision_mode): `lockstep` (default) decides on every new panorama, as
+the simulator serves one per executed waypoint. `async`, for a robot streaming its cameras
+(config/navigator_robot.yaml): after a waypoint the node waits until odometry is within
+arrival_tolerance of it, or it made no progress for no_progress_timeout, or arrival_timeout
+passed (difnav_policy.robot.arrival), then decides on the first panorama stamped after the
+arrival. Remapping `waypoint_goal:=goal_pose` hands each waypoint to Nav2's bt_navigator;
+without Nav2, waypoint_follower drives to it. A stop is published and nothing after it.
 """
 
 import sys
@@ -35,7 +43,11 @@ from difnav_common.signals import run_node
 from difnav_policy.nodes.outputs import DecisionPublishers
 from difnav_policy.nodes.pairing import PanoramaGate
 from difnav_policy.resources import default_checkpoint_path
+from difnav_policy.robot.arrival import ArrivalConfig, ArrivalGate
 from difnav_common.qos import COMMAND_QOS, declare_sensor_qos, incompatible_qos_callbacks
+
+
+DECISION_MODES = ("lockstep", "async")
 
 
 class NavigatorNode(Node):
@@ -57,10 +69,33 @@ class NavigatorNode(Node):
         self.declare_parameter("max_instruction_chars", 2000, ParameterDescriptor(
             description="longer instructions are truncated (the tokenizer keeps 80 tokens anyway)"))
         sensor_qos = declare_sensor_qos(self, lambda text: ParameterDescriptor(description=text))
+        self.declare_parameter("decision_mode", "lockstep", ParameterDescriptor(
+            description="lockstep: decide on every new panorama (the simulator's one per "
+                        "waypoint); async: after a waypoint wait for arrival (tolerance, no "
+                        "progress or timeout), then decide on the first panorama stamped after it"))
+        defaults = ArrivalConfig()
+        self.declare_parameter("arrival_tolerance", defaults.tolerance, ParameterDescriptor(
+            description="async: odometry this close to the waypoint [m] counts as arrived"))
+        self.declare_parameter("arrival_timeout", defaults.timeout, ParameterDescriptor(
+            description="async: seconds after a waypoint after which the robot counts as arrived"))
+        self.declare_parameter("no_progress_timeout", defaults.no_progress_timeout,
+                               ParameterDescriptor(
+            description="async: seconds without getting min_progress closer to the waypoint "
+                        "after which the robot counts as arrived"))
         self.declare_parameter("idle_after_stop", True, ParameterDescriptor(
             description="go idle after deciding to stop until the next instruction; false: keep "
                         "deciding on later panoramas until /episode_result (DAgger, where the "
                         "expert may override the stop and the episode goes on)"))
+
+        mode = self.get_parameter("decision_mode").value
+        if mode not in DECISION_MODES:
+            raise ValueError(f"parameter 'decision_mode' must be one of {', '.join(DECISION_MODES)}, "
+                             f"got {mode!r}")
+        self.arrival = None if mode == "lockstep" else ArrivalGate(ArrivalConfig(
+            tolerance=self.get_parameter("arrival_tolerance").value,
+            timeout=self.get_parameter("arrival_timeout").value,
+            no_progress_timeout=self.get_parameter("no_progress_timeout").value,
+            min_progress=defaults.min_progress))
 
         path = self.get_parameter("checkpoint").value
         device = self.get_parameter("device").value
@@ -106,6 +141,8 @@ class NavigatorNode(Node):
             text = text[:limit]
         seed = self.get_parameter("seed").value
         self.agent.reset(text, seed=None if seed < 0 else episode_seed(seed, text))
+        if self.arrival is not None:
+            self.arrival.reset()
         self.instruction_time = self.get_clock().now()
         self.active = True
         self.decisions = 0
@@ -125,6 +162,12 @@ class NavigatorNode(Node):
 
     def on_odometry(self, msg: Odometry):
         self.odometry = msg
+        if self.arrival is not None and self.active:
+            pose = pose_from_odometry(msg)
+            reason = self.arrival.update(pose[:2], Time.from_msg(msg.header.stamp).nanoseconds / 1e9)
+            if reason is not None:
+                self.get_logger().info(f"waypoint {self.decisions}: {reason} after "
+                                       f"{self.arrival.waited:.1f} s; deciding on the next panorama")
         self.decide()
 
     def on_panorama(self, msg: Panorama):
@@ -144,6 +187,9 @@ class NavigatorNode(Node):
                                 self.get_parameter("max_panorama_age").value)
         if stamp is None:
             return
+        if self.arrival is not None and not self.arrival.accepts(
+                Time.from_msg(panorama.header.stamp).nanoseconds / 1e9):
+            return  # driving to the last waypoint, or a panorama taken before arriving
         age_s = (self.get_clock().now() - Time.from_msg(panorama.header.stamp)).nanoseconds / 1e9
         try:
             rgb, depth, headings, _ = panorama_to_arrays(panorama, self.agent.observation)
@@ -168,6 +214,9 @@ class NavigatorNode(Node):
         self.outputs.publish(pose, self.odometry.header.frame_id or "odom", decision.stop,
                              decision.waypoint_world, decision.samples_world,
                              decision.predicted_distance, decision.threshold, decision.heading_world)
+        if self.arrival is not None and not decision.stop:
+            self.arrival.goal_sent(decision.waypoint_world[:2],
+                                   Time.from_msg(self.odometry.header.stamp).nanoseconds / 1e9)
         if decision.stop:
             self.active = not self.get_parameter("idle_after_stop").value
             self.get_logger().info(f"stop after {self.decisions} decisions "
