@@ -50,8 +50,8 @@ export DIFNAV_DATA_DIR="${DIFNAV_DATA_DIR:-$DIFNAV_ROOT/data}"
 # buffers; see the file and README "Middleware"), unless the user chose a profile file already.
 # Fast DDS 2.x (Jazzy) reads FASTRTPS_DEFAULT_PROFILES_FILE, 3.x FASTDDS_DEFAULT_PROFILES_FILE.
 if [ -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" ] && [ -z "${FASTDDS_DEFAULT_PROFILES_FILE:-}" ] \
-   && [ -f "$DIFNAV_ROOT/ros2_ws/src/difnav_sim/config/fastdds_large_messages.xml" ]; then
-  export FASTRTPS_DEFAULT_PROFILES_FILE="$DIFNAV_ROOT/ros2_ws/src/difnav_sim/config/fastdds_large_messages.xml"
+   && [ -f "$DIFNAV_ROOT/ros2_ws/src/difnav_common/config/fastdds_large_messages.xml" ]; then
+  export FASTRTPS_DEFAULT_PROFILES_FILE="$DIFNAV_ROOT/ros2_ws/src/difnav_common/config/fastdds_large_messages.xml"
   export FASTDDS_DEFAULT_PROFILES_FILE="$FASTRTPS_DEFAULT_PROFILES_FILE"
 fi
 if [ -n "$_difnav_nounset" ]; then set -u; fi

@@ -10,7 +10,7 @@ from pathlib import Path
 from difnav_policy.graph import bench
 
 ROOT = Path(__file__).resolve().parents[1]
-PROFILE = ROOT / "ros2_ws" / "src" / "difnav_sim" / "config" / "fastdds_large_messages.xml"
+PROFILE = ROOT / "ros2_ws" / "src" / "difnav_common" / "config" / "fastdds_large_messages.xml"
 
 
 def test_loop_bench_reports_rate_latency_and_delivery(tiny_dataset, tiny_checkpoint, tmp_path,

@@ -18,10 +18,11 @@
   <exec_depend>difnav_msgs</exec_depend>
   <!-- the observation codec, QoS and signal handling every node shares -->
   <exec_depend>difnav_common</exec_depend>
-  <!-- training, evaluation and DAgger collection drive the simulator (scenes, episodes, the
-       geodesic expert); the robot nodes (navigator, panorama_assembler, waypoint_follower)
-       never import it, so a robot install leaves it out (test_import_direction checks) -->
-  <test_depend>difnav_sim</test_depend>
+  <!-- training, evaluation and DAgger collection import and launch the simulator; the robot
+       nodes (navigator, panorama_assembler, waypoint_follower) never import it, so a robot
+       build leaves it out: DIFNAV_ROBOT=1 colcon build, packages up to difnav_policy (REP 149
+       condition; test_import_direction checks the nodes without it) -->
+  <exec_depend condition="$DIFNAV_ROBOT != 1">difnav_sim</exec_depend>
 
   <!-- Python libraries with a rosdep key. The others have none and come from requirements.txt
        (pinned): torch (a CPU build), diffusers, rosbags (+ mcap), the encoder weight packages
@@ -32,6 +33,7 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-transformers-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
