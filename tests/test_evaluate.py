@@ -21,3 +21,30 @@ def test_evaluate_writes_results_table_and_pictures(tiny_dataset, tiny_checkpoin
     assert (out / "episodes.csv").exists()
     assert len(list(out.glob("episode_*.png"))) == 1
     assert "| all |" in capsys.readouterr().out
+
+
+def test_evaluate_robot_runs_the_robot_stack_and_writes_the_same_columns(
+        tiny_dataset, tiny_checkpoint, tmp_path):
+    """`evaluate --robot RIG`: robot-mode simulator + panorama_assembler + asynchronous navigator
+    + waypoint_follower, four processes in simulated time; the same episodes.csv as lock-step."""
+    import csv
+
+    lockstep, robot = tmp_path / "lockstep", tmp_path / "robot"
+    common = ["--checkpoint", str(tiny_checkpoint), "--dataset", str(tiny_dataset),
+              "--split", "val_seen", "--episodes", "1", "--max-steps", "2", "--plots", "0"]
+    assert main([*common, "--out", str(lockstep)]) == 0
+    assert main([*common, "--robot", "rotate", "--out", str(robot)]) == 0
+    with open(lockstep / "episodes.csv") as a, open(robot / "episodes.csv") as b:
+        header, rows = next(csv.reader(a)), list(csv.DictReader(b))
+    assert list(rows[0]) == header and len(rows) == 1
+    assert rows[0]["end_reason"] in ("stop", "max_steps") and int(rows[0]["steps"]) <= 2
+    meta = json.loads((robot / "summary.json").read_text())
+    assert meta["robot"] == "rotate"
+    for name in ("simulator", "panorama_assembler", "navigator", "waypoint_follower"):
+        log = (robot / "logs" / f"{name}.log").read_text()
+        assert "Traceback" not in log, (name, log[-2000:])
+    assert "turn 1:" in (robot / "logs" / "panorama_assembler.log").read_text()
+
+
+def test_evaluate_robot_refuses_a_bound():
+    assert main(["--agent", "forward", "--robot", "four_cameras"]) == 2

@@ -54,3 +54,9 @@ def test_bad_input_is_ignored_or_refused():
     assert gate.update((1.0, 0.0), 9.0) is None
     gate.reset()
     assert not gate.waiting and gate.accepts(0.0)
+
+
+def test_after_an_instruction_only_a_later_panorama_is_decided_on():
+    gate = ArrivalGate()
+    gate.reset(50.0)
+    assert not gate.accepts(49.9) and not gate.accepts(50.0) and gate.accepts(50.1)

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from ..evaluation import report
+from ..evaluation.robot import RIGS
 from ..evaluation.evaluate import AGENTS, __doc__ as DESCRIPTION, agent_observation, evaluate
 from ..graph.params import LOW_LEVEL_MAX_STEPS
 
@@ -40,6 +41,11 @@ def parse_args(argv):
                              f"{LOW_LEVEL_MAX_STEPS} for a discrete-action checkpoint)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--timeout", type=float, default=600.0, help="seconds per episode")
+    parser.add_argument("--robot", choices=sorted(RIGS), default=None, metavar="RIG",
+                        help="drive the navigator as on a robot with this camera rig "
+                             f"({', '.join(sorted(RIGS))}): robot-mode simulator, "
+                             "panorama_assembler, asynchronous navigator and waypoint_follower, "
+                             "each its own process, in simulated time")
     return parser.parse_args(argv)
 
 
@@ -47,6 +53,9 @@ def main(argv=None):
     args = parse_args(sys.argv[1:] if argv is None else argv)
     if args.agent == "difnav" and not args.checkpoint.exists():
         print(f"evaluate: checkpoint {args.checkpoint} does not exist", file=sys.stderr)
+        return 2
+    if args.robot is not None and args.agent != "difnav":
+        print("evaluate: --robot evaluates the navigator (--agent difnav) only", file=sys.stderr)
         return 2
     try:
         agent_observation(args.agent, args.checkpoint, args.width, args.height)
@@ -60,7 +69,7 @@ def main(argv=None):
     summary = evaluate(args.checkpoint, dataset, args.split, args.out, args.per_category,
                        args.episodes, args.episode_ids, args.plots, args.seed, args.num_samples,
                        args.max_steps, args.timeout, agent=args.agent, width=args.width,
-                       height=args.height)
+                       height=args.height, robot=args.robot)
     print(report.markdown_table(summary))
     print(f"results in {args.out}/ (episodes.csv, summary.md, episode_*.png)")
     return 0

@@ -15,6 +15,7 @@ from pathlib import Path
 from difnav_policy.baselines.bounds import KINDS as BOUNDS
 from difnav_policy.episodes import select_episodes
 from difnav_policy.evaluation import report
+from difnav_policy.evaluation.robot import start_robot_stack
 from difnav_policy.graph.params import checkpoint_observation, observation_fields, simulator_params
 from difnav_policy.graph.runner import run_episodes
 from difnav_policy.graph.stack import Stack
@@ -53,34 +54,43 @@ def agent_observation(agent: str, checkpoint: Path | None, width: int | None = N
 def evaluate(checkpoint: Path, dataset: Path, split: str, out_dir: Path, per_category=None,
              limit=None, episode_ids=None, plots: int = 6, seed: int = 0, num_samples: int = 0,
              max_steps: int = 0, timeout: float = 600.0, navigator_params=None,
-             agent: str = "difnav", width: int | None = None, height: int | None = None) -> dict:
+             agent: str = "difnav", width: int | None = None, height: int | None = None,
+             robot: str | None = None) -> dict:
     """agent: "difnav" (the navigator with checkpoint) or a bound ("oracle", "random", "forward":
     the baseline node, checkpoint unused, views width x height, default 64 x 64).
-    navigator_params go to the agent's node."""
+    navigator_params go to the agent's node. robot: a rig of evaluation.robot.RIGS: the
+    navigator driven as on a robot (robot-mode simulator, panorama_assembler, asynchronous
+    navigator, waypoint_follower) instead of lock-step."""
     observation = agent_observation(agent, checkpoint, width, height)
+    if robot is not None and agent != "difnav":
+        raise ValueError("--robot evaluates the navigator (agent difnav) only")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     r2r, episodes = select_episodes(dataset, split, per_category, limit, episode_ids)
     began = time.monotonic()
     with Stack(out_dir / "logs") as stack:
-        stack.start("simulator", "difnav_sim", "simulator",
-                    params=simulator_params(dataset, split, observation, seed, max_steps))
-        if agent == "difnav":
-            stack.start("navigator", "difnav_policy", "navigator",
-                        params={"checkpoint": str(checkpoint), "num_samples": num_samples,
-                                "seed": seed, **(navigator_params or {})})
+        if robot is not None:
+            start_robot_stack(stack, robot, dataset, split, observation, seed, max_steps,
+                              checkpoint, num_samples, navigator_params)
         else:
-            stack.start("baseline", "difnav_policy", "baseline",
-                        params={"kind": agent, "seed": seed,
-                                "waypoint_spacing": float(observation["oracle_radius"]),
-                                **(navigator_params or {})})
+            stack.start("simulator", "difnav_sim", "simulator",
+                        params=simulator_params(dataset, split, observation, seed, max_steps))
+            if agent == "difnav":
+                stack.start("navigator", "difnav_policy", "navigator",
+                            params={"checkpoint": str(checkpoint), "num_samples": num_samples,
+                                    "seed": seed, **(navigator_params or {})})
+            else:
+                stack.start("baseline", "difnav_policy", "baseline",
+                            params={"kind": agent, "seed": seed,
+                                    "waypoint_spacing": float(observation["oracle_radius"]),
+                                    **(navigator_params or {})})
         runs, failures = run_episodes(stack, episodes, split, timeout,
-                                      f"evaluate {agent} {split}")
+                                      f"evaluate {agent} {split}" + (f" robot {robot}" if robot else ""))
     wall = time.monotonic() - began
     rows = report.episode_rows(runs)
     summary = report.summarise(rows)
     report.write_results(out_dir, rows, summary, {
-        "agent": agent, "checkpoint": str(checkpoint) if agent == "difnav" else None,
+        "agent": agent, "robot": robot, "checkpoint": str(checkpoint) if agent == "difnav" else None,
         "dataset": str(dataset), "split": split, "observation": observation,
         "failures": failures, "wall_time_s": wall,
         "episodes_per_hour": 3600.0 * len(runs) / wall if wall > 0 else 0.0})

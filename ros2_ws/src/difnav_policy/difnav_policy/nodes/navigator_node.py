@@ -140,10 +140,10 @@ class NavigatorNode(Node):
             self.get_logger().warning(f"instruction of {len(text)} characters truncated to {limit}")
             text = text[:limit]
         seed = self.get_parameter("seed").value
+        self.instruction_time = self.get_clock().now()
         self.agent.reset(text, seed=None if seed < 0 else episode_seed(seed, text))
         if self.arrival is not None:
-            self.arrival.reset()
-        self.instruction_time = self.get_clock().now()
+            self.arrival.reset(self.instruction_time.nanoseconds / 1e9)
         self.active = True
         self.decisions = 0
         self.get_logger().info(f"new instruction, new episode: {text[:120]!r}")
@@ -187,8 +187,7 @@ class NavigatorNode(Node):
                                 self.get_parameter("max_panorama_age").value)
         if stamp is None:
             return
-        if self.arrival is not None and not self.arrival.accepts(
-                Time.from_msg(panorama.header.stamp).nanoseconds / 1e9):
+        if self.arrival is not None and not self.arrival_accepts(panorama):
             return  # driving to the last waypoint, or a panorama taken before arriving
         age_s = (self.get_clock().now() - Time.from_msg(panorama.header.stamp)).nanoseconds / 1e9
         try:
@@ -209,6 +208,18 @@ class NavigatorNode(Node):
             f"decision_trace n={self.decisions_total} stamp={stamp[0]}.{stamp[1]:09d} "
             f"age_ms={age_s * 1000:.1f} latency_ms={decision.latency_s * 1000:.1f} "
             f"received={self.panoramas_received}")
+
+    def arrival_accepts(self, panorama) -> bool:
+        stamp = Time.from_msg(panorama.header.stamp).nanoseconds / 1e9
+        if self.arrival.accepts(stamp):
+            return True
+        behind = self.arrival.arrived_at - stamp
+        if not self.arrival.waiting and behind > 10.0:
+            self.get_logger().warning(
+                f"panoramas are stamped {behind:.0f} s before the instruction or the last arrival "
+                "by this node's clock, so none is decided on: do the cameras and this node share "
+                "a clock (use_sim_time:=true with a simulator)?", throttle_duration_sec=5.0)
+        return False
 
     def publish(self, decision, pose, age_s: float = float("nan")):
         self.outputs.publish(pose, self.odometry.header.frame_id or "odom", decision.stop,

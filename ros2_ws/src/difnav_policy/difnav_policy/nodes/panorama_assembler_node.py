@@ -11,6 +11,13 @@ Modes (parameter `mode`):
   Parameter files: config/panorama_four_cameras.yaml.
 - equirect: one equirectangular 360 camera (`equirect.rgb_topic`, optional `equirect.depth_topic`
   whose values are ranges); no CameraInfo needed. Parameter file: config/panorama_equirect.yaml.
+- rotate: one camera (`cameras: [front]`) on a robot that turns in place before each decision
+  (difnav_policy.robot.rotate): after an /instruction, and after each /waypoint_goal once the
+  robot has arrived and stands still, the node commands a full turn on /cmd_vel
+  (`rotate.angular_velocity`), takes each view from the frame that looked closest to its heading
+  by /odom yaw, and publishes the panorama at the end of the turn. Nothing after a /stop until
+  the next instruction. Parameter file: config/panorama_rotate.yaml; run waypoint_follower with
+  publish_zero_when_idle:=false so that the two do not both command an idle robot.
 
 Every image stream (colour and depth of every camera) is synchronised by header stamp within
 `slop`; the Panorama's header stamp is the mean of the set's stamps, its frame `frame_id`
@@ -32,27 +39,36 @@ running. SIGINT / SIGTERM stop it cleanly (exit status 0) after the running call
 from __future__ import annotations
 
 import array
+import bisect
+import collections
 import math
 import re
 import time
 import traceback
 
 import numpy as np
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
-from std_msgs.msg import Float32MultiArray, MultiArrayDimension
+from std_msgs.msg import Float32MultiArray, MultiArrayDimension, String
 
-from difnav_common.qos import CAMERA_QOS, PANORAMA_QOS, STATUS_QOS
+from difnav_common.observation import yaw_from_quaternion
+from difnav_common.qos import (CAMERA_QOS, CMD_VEL_PUBLISHER_QOS, COMMAND_QOS, PANORAMA_QOS,
+                              STATUS_QOS, sensor_reader_qos)
 from difnav_common.signals import run_node
-from difnav_msgs.msg import Panorama
+from difnav_msgs.msg import Panorama, StopDecision
 from difnav_policy.robot.assembler import (AssemblerInputError, CameraPose, EquirectCamera,
                                            PinholeCamera, SourceCamera, SourceImage, ViewSpec,
                                            build_maps)
+from difnav_policy.robot.rotate import RotateCapture, RotateConfig, wrap
 from difnav_policy.robot.sync import ApproximateTimeSync
 
 LOG_PERIOD = 5.0  # seconds between two log lines of one kind
+MODES = ("cameras", "equirect", "rotate")
+ODOMETRY_HISTORY = 500  # rotate: odometry yaws kept to date the frames (10 s at 50 Hz)
 NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 
 
@@ -104,7 +120,8 @@ class PanoramaAssemblerNode(Node):
         self.throttle = _Throttle(self.get_logger())
         p = self._declare
         mode = p("mode", "cameras", "cameras: N pinhole cameras (`cameras`); equirect: one "
-                 "equirectangular 360 camera (`equirect.*`)")
+                 "equirectangular 360 camera (`equirect.*`); rotate: one camera, the robot "
+                 "turning in place before each decision (`rotate.*`)")
         num_views = p("num_views", 12, "views of the panorama, at headings i * 360 / num_views "
                       "deg counter-clockwise from base_link +x (the checkpoint's)")
         hfov_deg = p("hfov_deg", 90.0, "horizontal (and, square pixels, vertical per pixel) "
@@ -124,15 +141,16 @@ class PanoramaAssemblerNode(Node):
                                  "averaged (1: nearest neighbour, like the renderer's one ray "
                                  "per pixel); depth is always nearest")
         self.frame_id = p("frame_id", "base_link", "frame_id of the published panorama")
-        if mode not in ("cameras", "equirect"):
-            raise ValueError(f"mode must be cameras or equirect, got {mode!r}")
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
         if self.rgb_supersample < 1:
             raise ValueError(f"rgb_supersample must be >= 1, got {self.rgb_supersample}")
         self.view = ViewSpec(num_views=num_views, width=width, height=height,
                              hfov=math.radians(hfov_deg), max_depth=max_depth)
         self.equirect = mode == "equirect"
         self.cameras, self.streams = (self._equirect_streams() if self.equirect
-                                      else self._camera_streams())
+                                      else self._camera_streams(["front"] if mode == "rotate" else None))
+        self.rotate = self._rotate_capture() if mode == "rotate" else None
         self.sync = ApproximateTimeSync(len(self.streams), self.slop, queue_size,
                                         on_jump=self._on_jump)
         self.maps = None
@@ -152,6 +170,17 @@ class PanoramaAssemblerNode(Node):
                 self.create_subscription(
                     CameraInfo, stream.info_topic,
                     lambda msg, s=stream: self._guarded(self._on_info, s, msg), CAMERA_QOS)
+        if self.rotate is not None:
+            self.yaws = collections.deque(maxlen=ODOMETRY_HISTORY)
+            self.cmd_vel = self.create_publisher(Twist, "cmd_vel", CMD_VEL_PUBLISHER_QOS)
+            self.create_subscription(Odometry, "odom", lambda msg: self._guarded(self._on_odometry, None, msg),
+                                     sensor_reader_qos())
+            self.create_subscription(String, "instruction", lambda msg: self.rotate.instruction(
+                self._now()), COMMAND_QOS)
+            self.create_subscription(PoseStamped, "waypoint_goal", lambda msg: self.rotate.waypoint(
+                (msg.pose.position.x, msg.pose.position.y), self._now()), COMMAND_QOS)
+            self.create_subscription(StopDecision, "stop", lambda msg: msg.stop and self.rotate.stopped(),
+                                     COMMAND_QOS)
         self.create_timer(LOG_PERIOD, lambda: self._guarded(self._report, None, None))
         lines = [f"{s.label}" + (f", CameraInfo {s.info_topic}" if s.info_topic else "")
                  for s in self.streams]
@@ -186,9 +215,85 @@ class PanoramaAssemblerNode(Node):
                                  "tilt [deg], positive looks down (REP 103)")),
             roll=math.radians(p(f"{prefix}.roll_deg", 0.0, "roll about the optical axis [deg]")))
 
-    def _camera_streams(self):
+    def _rotate_capture(self) -> RotateCapture:
+        if len(self.cameras) != 1:
+            raise ValueError(f"mode rotate turns one camera; `cameras` names {len(self.cameras)}")
+        p = self._declare
+        defaults = RotateConfig()
+        return RotateCapture(RotateConfig(
+            num_views=self.view.num_views,
+            angular_velocity=p("rotate.angular_velocity", defaults.angular_velocity,
+                               "turning speed of a capture [rad/s], counter-clockwise"),
+            tolerance=p("rotate.tolerance", defaults.tolerance, "a waypoint counts as reached "
+                        "this close [m] (the navigator's arrival_tolerance)"),
+            stall_time=p("rotate.stall_time", defaults.stall_time, "seconds after a waypoint "
+                         "after which the robot counts as arrived wherever it is, once still"),
+            settle_time=p("rotate.settle_time", defaults.settle_time, "seconds the robot stands "
+                          "still before it turns")))
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds / 1e9
+
+    def _on_odometry(self, _stream, msg) -> None:
+        pose = msg.pose.pose
+        yaw = yaw_from_quaternion(pose.orientation)
+        t = stamp_ns(msg.header) / 1e9
+        if not all(math.isfinite(v) for v in (pose.position.x, pose.position.y, yaw)):
+            self.throttle("odom", "odometry with a non-finite pose ignored")
+            return
+        if self.yaws and t < self.yaws[-1][0]:
+            self.yaws.clear()  # the clock went back: a restarted simulator or bag
+        self.yaws.append((t, yaw))
+        command = self.rotate.odometry(pose.position.x, pose.position.y, yaw, t)
+        if command is not None:
+            twist = Twist()
+            twist.angular.z = float(command)
+            self.cmd_vel.publish(twist)
+        chosen = self.rotate.take()
+        if chosen is not None:
+            self._publish_turn(chosen, stamp_ns(msg.header))
+
+    def _yaw_at(self, t: float) -> float:
+        """Odometry yaw at time t, interpolated (nan outside the history)."""
+        if not self.yaws or t < self.yaws[0][0] or t > self.yaws[-1][0]:
+            return math.nan
+        times = [s for s, _ in self.yaws]
+        k = bisect.bisect_left(times, t)
+        if times[k] == t or k == 0:
+            return self.yaws[k][1]
+        (t0, y0), (t1, y1) = self.yaws[k - 1], self.yaws[k]
+        return y0 + wrap(y1 - y0) * (t - t0) / (t1 - t0)
+
+    def _publish_turn(self, chosen, stamp: int) -> None:
+        """The views of a finished turn -> one panorama (each frame a camera at its yaw)."""
+        started = time.perf_counter()
+        name, pose = self.cameras[0]
+        cameras, rgb, depth = [], [], []
+        for index, ((models, images), yaw) in enumerate(chosen):
+            kinds = {s.kind: (m, im) for s, m, im in zip(self.streams, models, images)}
+            turned = CameraPose(pose.x, pose.y, pose.z, pose.yaw + yaw, pose.pitch, pose.roll)
+            cameras.append(SourceCamera(name=f"{name}_{index}", pose=turned,
+                                        rgb=kinds.get("rgb", (None, None))[0],
+                                        depth=kinds.get("depth", (None, None))[0]))
+            rgb.append(kinds.get("rgb", (None, None))[1])
+            depth.append(kinds.get("depth", (None, None))[1])
+        try:
+            maps = build_maps(self.view, cameras, self.projection_distance, self.rgb_supersample)
+            rgb_views, depth_views, _ = maps.assemble(rgb, depth)
+        except (AssemblerInputError, ValueError) as error:
+            self.throttle("assemble", f"dropping a turn's panorama: {error}")
+            return
+        self.publisher.publish(self._panorama(stamp, rgb_views, depth_views))
+        self.published += 1
+        self.last_published = time.monotonic()
+        self.get_logger().info(
+            f"turn {self.rotate.captures}: {self.rotate.turn_time:.1f} s turning, "
+            f"{(time.perf_counter() - started) * 1e3:.0f} ms assembling; coverage "
+            f"{maps.coverage.mean():.2f}", throttle_duration_sec=10.0)
+
+    def _camera_streams(self, default_names=None):
         names = list(self._declare(
-            "cameras", ["front", "left", "back", "right"],
+            "cameras", default_names or ["front", "left", "back", "right"],
             "camera names; each has the parameters <name>.rgb_topic, .rgb_info_topic, "
             ".depth_topic, .depth_info_topic, .x, .y, .z, .yaw_deg (default: listed "
             "counter-clockwise from the front, evenly spaced), .pitch_deg, .roll_deg, .hfov_deg"))
@@ -307,6 +412,9 @@ class PanoramaAssemblerNode(Node):
                               f"{image.width}x{image.height}, its CameraInfo "
                               f"({stream.info_topic}) says {model.width}x{model.height}")
                 return
+        if self.rotate is not None:
+            self.rotate.frame((models, images), self._yaw_at(stamp / 1e9))
+            return
         if self.maps is None or models != self.maps_key:
             self._build(models)
         rgb = [None] * len(self.cameras)
@@ -387,7 +495,7 @@ class PanoramaAssemblerNode(Node):
                           + ": frames are dropped until it arrives")
             return
         newest = [q[-1][0] for q in self.sync.queues if q]
-        if len(newest) == len(self.streams):
+        if len(newest) == len(self.streams) and self.rotate is None:
             spread = (max(newest) - min(newest)) / 1e9
             self.throttle("nosync", f"no panorama for {time.monotonic() - self.last_published:.0f}"
                           f" s: the newest images' stamps span {spread:.3f} s, more than slop "

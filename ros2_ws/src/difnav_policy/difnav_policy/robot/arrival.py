@@ -56,10 +56,12 @@ class ArrivalGate:
         self.config = config or ArrivalConfig()
         self.reset()
 
-    def reset(self) -> None:
-        """A new instruction: the first panorama may be decided on."""
+    def reset(self, t: float = -math.inf) -> None:
+        """A new instruction at time t [s]: the first decision is on a panorama taken after it
+        (not one of before the instruction, which may show another place: a robot carried to
+        the start of a route, a simulator's new episode)."""
         self.goal = None
-        self.arrived_at = -math.inf
+        self.arrived_at = t
         self.reason = None
 
     @property
