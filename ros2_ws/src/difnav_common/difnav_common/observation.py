@@ -13,6 +13,9 @@ rosbags so that the simulator node, the policy nodes, the bag writer and the bag
   numpy arrays (image data uint8 [N], headings float32 [V]): a rosbags message type takes them
   as they are; difnav_sim.nodes.messages adapts rclpy's classes.
 - yaw_from_quaternion / quaternion_from_yaw and the pose helpers of Pose and Odometry messages.
+- body_rotation: a camera's orientation on base_link (REP 103 body frame: x along the optical
+  axis, y left, z up; R = Rz(yaw) Ry(pitch) Rx(roll)), the convention of the simulator's camera
+  rigs and of panorama_assembler's camera poses.
 
 Accepted image encodings (decoding), the union of what the nodes and the bag reader took before:
 colour rgb8 or bgr8 (returned as RGB); depth 32FC1 (metres) or 16UC1 / mono16 (millimetres,
@@ -357,6 +360,17 @@ def encode_panorama(rgb: np.ndarray, depth: np.ndarray, headings, hfov: float, m
 
 # ----------------------------------------------------------------------------------------------
 # Poses: geometry_msgs/Quaternion, Pose and nav_msgs/Odometry (duck-typed)
+
+
+def body_rotation(yaw: float, pitch: float = 0.0, roll: float = 0.0) -> np.ndarray:
+    """3 x 3, camera body frame -> base_link: Rz(yaw) Ry(pitch) Rx(roll) (pitch > 0 looks down)."""
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cr, sr = math.cos(roll), math.sin(roll)
+    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    return rz @ ry @ rx
 
 
 def yaw_from_quaternion(q: Any) -> float:

@@ -294,4 +294,4 @@ def test_a_bad_parameter_is_a_clear_startup_error():
     proc = run_node("mode:=fisheye")
     output, _ = proc.communicate(timeout=30)
     assert proc.returncode == 2, output
-    assert "cannot start: mode must be cameras or equirect" in output and "Traceback" not in output
+    assert "cannot start: mode must be one of cameras, equirect, rotate" in output and "Traceback" not in output

@@ -49,13 +49,13 @@ import traceback
 import numpy as np
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Float32MultiArray, MultiArrayDimension, String
 
 from difnav_common.observation import yaw_from_quaternion
+from difnav_common.parameters import declare
 from difnav_common.qos import (CAMERA_QOS, CMD_VEL_PUBLISHER_QOS, COMMAND_QOS, PANORAMA_QOS,
                               STATUS_QOS, sensor_reader_qos)
 from difnav_common.signals import run_node
@@ -191,16 +191,7 @@ class PanoramaAssemblerNode(Node):
 
     # --- parameters --------------------------------------------------------------------------
     def _declare(self, name, default, description):
-        numeric = isinstance(default, float)
-        descriptor = ParameterDescriptor(description=description, dynamic_typing=numeric)
-        value = self.declare_parameter(name, default, descriptor).value
-        if numeric:  # yaw_deg: 90 (an integer in a params file) is fine
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"parameter {name} must be a number, got {value!r}")
-            value = float(value)
-            if not math.isfinite(value):
-                raise ValueError(f"parameter {name} must be finite, got {value!r}")
-        return value
+        return declare(self, name, default, description)
 
     def _pose(self, prefix: str, default_yaw_deg: float) -> CameraPose:
         p = self._declare

@@ -77,6 +77,8 @@ from typing import Any
 
 import numpy as np
 
+from difnav_common.observation import body_rotation
+
 # colour encoding -> (bytes per pixel, byte offsets of R, G, B inside a pixel)
 COLOUR_ENCODINGS: dict[str, tuple[int, tuple[int, int, int]]] = {
     "rgb8": (3, (0, 1, 2)),
@@ -195,13 +197,7 @@ class CameraPose:
 
     def rotation(self) -> np.ndarray:
         """3 x 3, body -> base_link."""
-        cy, sy = math.cos(self.yaw), math.sin(self.yaw)
-        cp, sp = math.cos(self.pitch), math.sin(self.pitch)
-        cr, sr = math.cos(self.roll), math.sin(self.roll)
-        rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-        ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-        rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-        return rz @ ry @ rx
+        return body_rotation(self.yaw, self.pitch, self.roll)
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,6 @@ import time
 
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -44,6 +43,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
 from difnav_sim.nodes import messages
+from difnav_common.parameters import declare
 from difnav_common.qos import COMMAND_QOS, CMD_VEL_READER_QOS, ROBOT_SENSOR_QOS
 from difnav_sim.rendering.cameras import CAMERA_HEIGHT, CameraSpec
 from difnav_sim.robot_mode import NS, SECONDS_PER_DECISION, Pacer, RobotConfig, RobotSim
@@ -170,16 +170,7 @@ class RobotMode:
 
     # ----------------------------------------------------------------------------- parameters
     def _declare(self, name, default, description):
-        numeric = isinstance(default, float)
-        descriptor = ParameterDescriptor(description=description, dynamic_typing=numeric)
-        value = self.node.declare_parameter(name, default, descriptor).value
-        if numeric:  # yaw_deg: 90 (an integer) is fine
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"parameter {name} must be a number, got {value!r}")
-            value = float(value)
-            if not math.isfinite(value):
-                raise ValueError(f"parameter {name} must be finite, got {value!r}")
-        return value
+        return declare(self.node, name, default, description)
 
     def _pose(self, prefix, default_yaw_deg):
         p = self._declare

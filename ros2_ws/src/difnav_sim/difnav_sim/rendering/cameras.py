@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from difnav_common.observation import DEFAULT_SPEC
+from difnav_common.observation import DEFAULT_SPEC, body_rotation
 from .panorama import PanoramaRenderer, _Tracer, mesh_tables
 
 MODELS = ("pinhole", "equirect")
@@ -89,13 +89,7 @@ class CameraSpec:
 
     def rotation(self) -> np.ndarray:
         """3 x 3, body -> base_link: Rz(yaw) Ry(pitch) Rx(roll)."""
-        cy, sy = math.cos(self.yaw), math.sin(self.yaw)
-        cp, sp = math.cos(self.pitch), math.sin(self.pitch)
-        cr, sr = math.cos(self.roll), math.sin(self.roll)
-        rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-        ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-        rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-        return rz @ ry @ rx
+        return body_rotation(self.yaw, self.pitch, self.roll)
 
     def body_rays(self) -> np.ndarray:
         """[H, W, 3] float64 pixel rays in the body frame: forward component 1 for a pinhole
