@@ -339,7 +339,7 @@ def list_robot_bags(dirs: Iterable[str | os.PathLike] | str | os.PathLike) -> li
 # Reading
 
 
-def _header_stamp_ns(raw: bytes | memoryview) -> int:
+def header_stamp_ns(raw: bytes | memoryview) -> int:
     """The header stamp of a CDR message that starts with std_msgs/Header (Image, CameraInfo,
     Odometry), without decoding the rest (an image's pixels)."""
     little = raw[1] == 1  # CDR encapsulation: 0x0001 little-endian, 0x0000 big-endian
@@ -424,7 +424,7 @@ def _scan(bag: Path, rig: RobotRig, odom_topic: str, instruction_topic: str,
         for n, (conn, ts, raw) in enumerate(reader.messages(connections=conns)):
             topic = conn.topic
             if topic in image_topics:
-                stamp = _header_stamp_ns(raw) or int(ts)
+                stamp = header_stamp_ns(raw) or int(ts)
                 scan.images[topic].append((stamp, len(scan.images[topic]), n))
                 if topic not in scan.first_image:
                     scan.first_image[topic] = store.deserialize_cdr(raw, conn.msgtype)
@@ -432,7 +432,7 @@ def _scan(bag: Path, rig: RobotRig, odom_topic: str, instruction_topic: str,
             msg = store.deserialize_cdr(raw, conn.msgtype)
             if topic == odom_topic:
                 p = msg.pose.pose
-                stamp = _header_stamp_ns(raw) or int(ts)
+                stamp = header_stamp_ns(raw) or int(ts)
                 scan.odometry.append((stamp, float(p.position.x), float(p.position.y),
                                       float(p.position.z), _yaw(p.orientation)))
             elif topic in info_topics:
