@@ -148,7 +148,13 @@ def test_only_alphas_runs_the_ablation_beside_the_main_rounds(run_dir):
     runner = run_plan(run_dir, protocol, ("narrow_space",), only_alphas=(0.75,))
     names = {name for name, _, _ in runner.calls}
     assert "narrow_space_alpha_0.75_final" in names
+    assert "narrow_space_alpha_0.75_final_val_seen" in names
     assert not any("alpha_0.10" in n for n in names)
+    # the ablation measures its final model only (the paper's table); the rounds of the main
+    # alpha are measured one by one
+    assert not any(n.startswith("narrow_space_alpha_0.75_round_") and n.endswith("val_seen") for n in names)
+    main = run_plan(run_dir, protocol, ("narrow_space",), only_alphas=(0.10,))
+    assert "narrow_space_alpha_0.10_round_1_val_seen" in {name for name, _, _ in main.calls}
 
 
 def test_report_writes_both_tables_beside_the_paper_and_a_plot(run_dir):
@@ -160,7 +166,7 @@ def test_report_writes_both_tables_beside_the_paper_and_a_plot(run_dir):
     assert "83.3" in text and "21.0" in text and "76.2" in text  # the DAgger table's
     rows = (run_dir / "results.csv").read_text().splitlines()
     # BC + 2 rounds + final per category, and the ablation's 2 rounds + final
-    assert len(rows) == 1 + 3 * 4 + 3
+    assert len(rows) == 1 + 3 * 4 + 1  # header, BC + 2 rounds + final per category, the ablation's final
     assert (run_dir / "sr_per_round.png").stat().st_size > 1000
 
 

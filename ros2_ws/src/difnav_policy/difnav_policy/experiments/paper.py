@@ -277,6 +277,8 @@ def plan(out: Path, protocol: PaperProtocol, categories: tuple[str, ...], only_a
                               runner.evaluate(f"{category}_{a.name}_final_{split}", dataset,
                                               "train" if split == "holdout" else split, ids(category, split),
                                               a / "final.pt", a / "eval" / f"final_{split}")))
+            if alpha != protocol.alpha:
+                continue  # the ablation's alphas: the final model only, as the paper's table
             for r in range(1, protocol.rounds + 1):
                 steps.append((f"{category}: alpha {alpha_name(alpha)} round {r} on val_seen",
                               lambda category=category, a=a, r=r: measure_round(runner, dataset, category, a, r)))
@@ -372,8 +374,8 @@ def write_report(out: Path, protocol: PaperProtocol) -> str:
         else:
             lines.append(f"| {category} | not run yet | | | | | | {p['SR']} | {p['OSR']} | {p['SPL']} | {p['NE']} |")
     lines += ["", "## The DAgger table: BC, every round and the final fine-tune, val_seen", "",
-              "BC and final: the whole val_seen (every instruction of every route); rounds: each "
-              "val_seen route once.", "",
+              "BC and final: the whole val_seen (every instruction of every route); the main "
+              "alpha's rounds: each val_seen route once.", "",
               "| category | alpha | stage | SR [95 %] | OSR | SPL | NE | Coll. | held-out SR | paper SR | paper Coll. |",
               "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
