@@ -182,3 +182,35 @@ def test_a_collection_ignores_a_leftover_simulator_on_the_same_domain(tiny_datas
     assert not failures and len(runs) == 1 and runs[0].result["success"]
     assert len(list_episode_bags(tmp_path / "bags")) == 1
     assert f"episode {runs[0].episode_id} in" not in foreign_log, foreign_log
+
+
+def test_the_graph_and_the_in_process_collectors_give_the_same_labels(tiny_dataset, tmp_path):
+    """`dagger collect` (the ROS graph) and `in_process collect` (the same cores in one
+    process) on the same expert episodes: the same decisions, poses and expert labels."""
+    import numpy as np
+
+    from difnav_policy.cli.in_process import main as in_process
+
+    ids = train_ids(tiny_dataset, 2)
+    _, failures, _ = collect(tiny_dataset, "train", ids, tmp_path / "graph", 1.0, None, tmp_path,
+                             observation=OBSERVATION, max_steps=60, timeout=120)
+    assert not failures
+    ids_file = tmp_path / "ids.txt"
+    ids_file.write_text("\n".join(ids) + "\n")
+    assert in_process(["collect", "--dataset", str(tiny_dataset), "--split", "train",
+                       "--episode-ids", str(ids_file), "--alpha", "1", "--width", "32",
+                       "--max-steps", "60", "--out", str(tmp_path / "in_process")]) == 0
+
+    def records(folder):
+        return {r.episode_id: r for r in map(read_episode_bag, list_episode_bags(folder))}
+
+    graph, local = records(tmp_path / "graph"), records(tmp_path / "in_process")
+    assert sorted(graph) == sorted(local) == sorted(ids)
+    for episode_id, record in graph.items():
+        other = local[episode_id].decisions
+        assert len(record.decisions) == len(other), episode_id
+        for a, b in zip(record.decisions, other):
+            np.testing.assert_allclose(a.pose, b.pose, atol=1e-4)
+            np.testing.assert_allclose(a.expert_waypoint, b.expert_waypoint, atol=1e-4)
+            assert a.expert_stop == b.expert_stop
+            assert abs(a.expert_geodesic_distance - b.expert_geodesic_distance) < 1e-3
