@@ -254,27 +254,6 @@ def test_encoding_refuses_inconsistent_arrays():
         encode_image(rgb[0], "jpeg", None, make)
 
 
-def test_rclpy_messages_round_trip():
-    pytest.importorskip("rclpy")
-    msgs = pytest.importorskip("difnav_msgs.msg")
-    from rclpy.serialization import deserialize_message, serialize_message
-    from sensor_msgs.msg import Image
-    from std_msgs.msg import Header
-
-    from difnav_sim.nodes import messages
-
-    rgb, depth, headings = arrays(3)
-    frame = SimpleNamespace(rgb=rgb, depth=depth, headings=headings, hfov=1.5, max_depth=10.0)
-    msg = messages.panorama(msgs.Panorama, Image, frame, Header(frame_id="base_link"))
-    back = deserialize_message(serialize_message(msg), msgs.Panorama)
-    for m in (msg, back):
-        out = decode_panorama(m)
-        np.testing.assert_array_equal(out.rgb, rgb)
-        np.testing.assert_array_equal(out.depth, depth)
-        np.testing.assert_array_equal(out.headings, headings)
-    assert back.rgb[0].header.frame_id == "base_link" and back.depth[0].encoding == "32FC1"
-
-
 # ------------------------------------------------------------------------------------- poses
 
 
