@@ -6,9 +6,12 @@
 #
 #   scripts/reproduce_paper.sh [OUT]          (default runs/paper)
 #
-# Resumable: run it again after an interruption and it goes on where it stopped. The three
-# categories run side by side, one process each (CATEGORIES="open_area" runs one); extra flags
-# for `python -m difnav_policy.cli.paper run` go in PAPER_FLAGS (e.g. "--bc-steps 1200").
+# Resumable: run it again after an interruption and it goes on where it stopped. Each category's
+# main chain (BC, the alpha 0.10 rounds, the final fine-tune, their measurements) runs as one
+# process, side by side (CATEGORIES="open_area" runs one); once narrow_space's BC is measured, each
+# ablation alpha (0.25, 0.50, 0.75) runs as a process of its own beside them (ABLATION=0 leaves
+# the ablation out).
+# Extra flags for `python -m difnav_policy.cli.paper run` go in PAPER_FLAGS (e.g. "--bc-steps 1200").
 # At the end every finished category's final model is bundled (float16 weights) as
 # ros2_ws/src/difnav_policy/checkpoints/paper/<category>.pt; BUNDLE=0 skips that.
 set -euo pipefail
@@ -22,11 +25,21 @@ mkdir -p "$OUT"
 python -m difnav_policy.cli.paper run --out "$OUT" --categories open_area --prepare-only ${PAPER_FLAGS:-}
 pids=()
 for category in $CATEGORIES; do
-  python -m difnav_policy.cli.paper run --out "$OUT" --categories "$category" ${PAPER_FLAGS:-} \
-    > "$OUT/run_$category.log" 2>&1 &
+  python -m difnav_policy.cli.paper run --out "$OUT" --categories "$category" --main-only \
+    ${PAPER_FLAGS:-} > "$OUT/run_$category.log" 2>&1 &
   pids+=($!)
   echo "[paper] $category: progress in $OUT/run_$category.log, step logs in $OUT/logs/"
 done
+if [ "${ABLATION:-1}" = 1 ] && [[ " $CATEGORIES " == *" narrow_space "* ]]; then
+  for alpha in 0.25 0.50 0.75; do
+    # after the main chain has trained and measured BC, which the ablation starts from
+    (while [ ! -f "$OUT/narrow_space/eval/bc_val_seen/summary.json" ]; do sleep 30; done
+     python -m difnav_policy.cli.paper run --out "$OUT" --categories narrow_space --only-alphas "$alpha" \
+       ${PAPER_FLAGS:-} > "$OUT/run_narrow_space_alpha_$alpha.log" 2>&1) &
+    pids+=($!)
+    echo "[paper] narrow_space alpha $alpha: progress in $OUT/run_narrow_space_alpha_$alpha.log"
+  done
+fi
 status=0
 for pid in "${pids[@]}"; do wait "$pid" || status=1; done
 python -m difnav_policy.cli.paper report --out "$OUT" ${PAPER_FLAGS:-}

@@ -175,6 +175,14 @@ def test_report_of_a_run_not_started_says_so(tmp_path):
     assert text.count("not run yet") == 3
 
 
+def test_main_only_runs_the_main_alpha_and_excludes_only_alphas(tmp_path, capsys):
+    from difnav_policy.cli.paper import main
+
+    with pytest.raises(SystemExit):
+        main(["run", "--out", str(tmp_path), "--main-only", "--only-alphas", "0.25"])
+    assert "exclude each other" in capsys.readouterr().err
+
+
 def test_cli_rejects_bad_settings_with_a_message(capsys):
     from difnav_policy.cli.paper import main
     with pytest.raises(SystemExit) as exit_:

@@ -21,6 +21,9 @@ def main(argv=None) -> int:
     parser.add_argument("--only-alphas", nargs="+", type=float, default=[],
                         help="run: only the rounds of these alphas (after BC), e.g. the ablation in a "
                              "second process beside the main rounds")
+    parser.add_argument("--main-only", action="store_true",
+                        help="run: the main alpha's rounds only, not the ablation's (which then runs "
+                             "in processes of its own with --only-alphas)")
     parser.add_argument("--prepare-only", action="store_true",
                         help="run: make the dataset and the episode-id lists, nothing else")
     parser.add_argument("--checkpoints", type=Path, default=None,
@@ -46,8 +49,11 @@ def main(argv=None) -> int:
         protocol.validate()
     except ValueError as error:
         parser.error(str(error))
+    if args.main_only and args.only_alphas:
+        parser.error("--main-only and --only-alphas exclude each other")
     if args.command == "run":
-        return run(args.out, protocol, tuple(args.categories), tuple(args.only_alphas), args.prepare_only)
+        alphas = (protocol.alpha,) if args.main_only else tuple(args.only_alphas)
+        return run(args.out, protocol, tuple(args.categories), alphas, args.prepare_only)
     if args.command == "report":
         print(write_report(args.out, protocol))
         return 0
