@@ -406,8 +406,8 @@ def plot_rounds(rows: list[dict], protocol: PaperProtocol, png: Path) -> None:
         for alpha in (protocol.alpha, *protocol.ablation_alphas):
             mine = {r["stage"]: r for r in rows if r["category"] == category and r["alpha"] == alpha_name(alpha)}
             series = bc + [mine[s] for s in stages[1:] if s in mine]
-            if len(series) < 2:
-                continue
+            if not series or (len(series) == 1 and alpha != protocol.alpha):
+                continue  # BC alone is drawn once, with the main alpha
             xs = [stages.index(r["stage"]) for r in series]
             ax.errorbar(xs, [r["SR"] for r in series],
                         yerr=[[r["SR"] - r["SR_low"] for r in series], [r["SR_high"] - r["SR"] for r in series]],
@@ -419,8 +419,12 @@ def plot_rounds(rows: list[dict], protocol: PaperProtocol, png: Path) -> None:
         ax.set_ylim(0, 100)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("val_seen SR (95 % Wilson)")
-    axes[-1].legend(fontsize=8, loc="lower right")
-    fig.tight_layout()
+    handles = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, handle)
+    fig.legend(list(handles.values()), list(handles), fontsize=8, loc="lower center", ncol=len(handles))
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     fig.savefig(png, dpi=110)
     plt.close(fig)
 
