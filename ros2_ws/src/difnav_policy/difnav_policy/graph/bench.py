@@ -67,7 +67,7 @@ def navigator_qos(sensor: bool) -> dict:
 def profile_path() -> Path:
     from difnav_policy.resources import package_share_file
 
-    return package_share_file("config/fastdds_large_messages.xml", "difnav_sim")
+    return package_share_file("config/fastdds_large_messages.xml", "difnav_common")
 
 
 def apply_middleware(choice: str) -> str:
