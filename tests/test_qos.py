@@ -13,11 +13,14 @@ from conftest import spin_until
 
 
 def test_the_simulator_publishes_with_the_policy_nodes_qos():
-    from difnav_policy.nodes import qos
+    """Both ends of every stream take their profile from one home, difnav_common.qos."""
+    from difnav_common import qos
+    from difnav_policy.nodes import dagger_expert_node
     from difnav_sim.nodes import simulator_node
 
     for name in ("PANORAMA_QOS", "ODOM_QOS", "COMMAND_QOS", "EPISODE_QOS"):
-        assert getattr(simulator_node, name) == getattr(qos, name), name
+        assert getattr(simulator_node, name) is getattr(qos, name), name
+        assert getattr(dagger_expert_node, name) is getattr(qos, name), name
 
 
 def compatible(publisher, reader):
@@ -39,7 +42,7 @@ def publisher_profiles():
 
 
 def test_the_default_readers_match_every_publisher():
-    from difnav_policy.nodes import qos
+    from difnav_common import qos
 
     default = qos.sensor_reader_qos()
     assert default == qos.PANORAMA_SENSOR_QOS == qos.ODOM_SENSOR_QOS and default.depth == 1
@@ -55,7 +58,7 @@ def test_the_default_readers_match_every_publisher():
 
 
 def test_the_incompatible_qos_line_names_the_fix():
-    from difnav_policy.nodes import qos
+    from difnav_common import qos
     from rclpy.qos import QoSPolicyKind
 
     line = qos.incompatible_qos_message("navigator", "/odom", qos.sensor_reader_qos("reliable"),

@@ -15,6 +15,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>difnav_msgs</exec_depend>
   <!-- the observation codec, QoS and signal handling every node shares -->
   <exec_depend>difnav_common</exec_depend>
