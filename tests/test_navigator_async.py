@@ -60,7 +60,7 @@ def test_async_decisions_wait_for_arrival(processes, ros_node, tiny_checkpoint, 
 
     instruction_pub.publish(String(data="walk straight ahead"))
     started = time.monotonic()
-    assert stream(30, lambda: bool(goals)), processes.log("navigator")
+    assert stream(30, lambda: bool(goals) and bool(stops)), processes.log("navigator")
     first_decision_s = time.monotonic() - started
     print(f"first decision {first_decision_s:.2f} s after the instruction")
     assert not stops[-1].stop and goals[-1].header.frame_id == "odom"

@@ -12,6 +12,7 @@ import pytest
 from difnav_policy.dagger import rounds
 from difnav_policy.experiments import ablations, dagger_protocol
 from difnav_policy.cli import train as train_cli
+from difnav_policy.data.robot_bags import RobotBagOptions
 from difnav_policy.model.policy import DifNavPolicy
 from difnav_policy.training import train as train_module
 from difnav_policy.training.config import (TrainConfig, TrainConfigError, add_train_arguments,
@@ -184,7 +185,8 @@ def test_train_main_passes_the_config(monkeypatch):
     (positional, keywords), = calls
     assert positional == ("cpu", ["a"], "o.pt", TrainConfig(steps=4, lr=2e-4))
     assert keywords == {"init": None, "init_changes": {}, "init_fresh": (), "resume": False,
-                        "val_bags": ["v"], "policy_class": DifNavPolicy, "prepare_records": None}
+                        "val_bags": ["v"], "policy_class": DifNavPolicy, "prepare_records": None,
+                        "robot_bags": RobotBagOptions()}
 
 
 def old_rounds_train_flags(argv):

@@ -18,6 +18,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from difnav_policy.graph.stack import config_file, params_file_args
+
 DEFAULT_MAX_STEPS = 75  # the simulator's, DifNav's decision budget per episode
 
 
@@ -39,20 +41,6 @@ RIGS = {
     "equirect": RobotRig("equirect", "panorama_equirect.yaml", "equirect"),
     "rotate": RobotRig("rotate", "panorama_rotate.yaml", "rotate", seconds_per_step=12.0),
 }
-
-
-def params_file_args(path: Path) -> list[str]:
-    """A params file for Stack.start's extra_args (its own --ros-args block)."""
-    return ["--ros-args", "--params-file", str(path), "--"]
-
-
-def config_file(package: str, name: str) -> Path:
-    from ament_index_python.packages import get_package_share_directory
-
-    path = Path(get_package_share_directory(package)) / "config" / name
-    if not path.exists():
-        raise FileNotFoundError(f"no params file {name} in {package}'s share/config ({path})")
-    return path
 
 
 def start_robot_stack(stack, rig: str, dataset: Path, split: str, observation: dict, seed: int,

@@ -131,8 +131,7 @@ def record(dataset: Path, split: str, episode_ids: list[str], out: Path, frame_r
     from difnav_common.qos import COMMAND_QOS, ROBOT_SENSOR_QOS, sensor_reader_qos
     from difnav_msgs.msg import EpisodeResult, StopDecision
     from difnav_msgs.srv import OracleWaypoint, StartEpisode
-    from difnav_policy.evaluation.robot import config_file, params_file_args
-    from difnav_policy.graph.stack import Stack
+    from difnav_policy.graph.stack import Stack, config_file, params_file_args
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -39,6 +39,20 @@ def ros_args(params: dict | None = None, remaps: dict | None = None) -> list[str
     return args
 
 
+def params_file_args(path: Path) -> list[str]:
+    """A params file for Stack.start's extra_args (its own --ros-args block)."""
+    return ["--ros-args", "--params-file", str(path), "--"]
+
+
+def config_file(package: str, name: str) -> Path:
+    from ament_index_python.packages import get_package_share_directory
+
+    path = Path(get_package_share_directory(package)) / "config" / name
+    if not path.exists():
+        raise FileNotFoundError(f"no params file {name} in {package}'s share/config ({path})")
+    return path
+
+
 def env_autogroup_nice() -> int | None:
     value = os.environ.get("DIFNAV_AUTOGROUP_NICE", "").strip()
     if not value:
