@@ -259,7 +259,8 @@ def bench_loop(args) -> dict:
         "decisions_per_s": sum(r["decisions"] for r in runs) / episode_time if episode_time else 0.0,
         "panorama_to_goal_ms": summary(latencies), "decision_compute_ms": summary(decision_ms),
         "graph_overhead_ms": summary(overhead),
-        "panoramas_sent": len(odom_stamps), "panoramas_delivered": delivered,
+        # Distinct stamps: the simulator re-publishes a waiting observation (republish_period).
+        "panoramas_sent": len(set(odom_stamps)), "panoramas_delivered": delivered,
         "warmup_episodes": args.warmup_episodes,
         "runs": runs, "stalls": stalls,
     }
