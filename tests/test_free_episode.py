@@ -47,7 +47,8 @@ def test_a_user_instruction_gets_a_free_episode_and_the_episodes_own_is_scored(
 
     # 1. The user's own instruction: a free episode, from the start pose, with no goal.
     instruct = processes.ros2_run("instruct", "difnav_policy", "instruct", USER)
-    assert spin_until(ros_node, lambda: any(r.episode_id == "free-1" for r in results), 120), logs()
+    assert spin_until(ros_node, lambda: any(r.episode_id == "free-1" for r in results), 120), \
+        logs() + processes.log("instruct")
     assert instruct.wait(30) == 0, processes.log("instruct")
     free = next(r for r in results if r.episode_id == "free-1")
     assert free.end_reason in ("stop", "max_steps") and free.steps >= 1, logs()

@@ -8,7 +8,8 @@ non-zero exit status.
 When a simulator node runs (--simulator), it reads the instruction too: an instruction that is
 not its episode's own gets a free episode (no goal, not scored). So instruct also waits, briefly,
 for the simulator's subscription; without it the simulator would score the path against its own
-episode's goal. On a robot (no simulator) this costs at most SIMULATOR_DISCOVERY_S.
+episode's goal. On a robot (no simulator) this costs SIMULATOR_DISCOVERY_S; `--simulator ''`
+skips it.
 """
 
 import argparse
@@ -20,9 +21,11 @@ from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 from std_msgs.msg import String
 
-# After the navigator matched: how long to look for a simulator node (discovery of other
-# participants may lag by a moment), and how long to wait for its /instruction subscription.
-SIMULATOR_DISCOVERY_S = 0.5
+# After the navigator matched: how long to look for a simulator node, and how long to wait for
+# its /instruction subscription. Discovery of another participant can lag the navigator's by
+# seconds on a loaded machine (a missed initial announcement is repeated only periodically), and
+# an instruction published before the simulator matched is lost to it (volatile).
+SIMULATOR_DISCOVERY_S = 3.0
 SIMULATOR_WAIT_S = 3.0
 
 INSTRUCTION_QOS = QoSProfile(
