@@ -72,3 +72,40 @@ def test_comparison_table_and_cli(tmp_path, capsys):
         with pytest.raises(SystemExit):
             main(bad)
     assert json.loads((tmp_path / "bc" / "summary.json").read_text())["summary"]["all"]["SR"] == 25.0
+
+
+def test_paired_comparison_on_common_episodes(tmp_path, capsys):
+    from difnav_policy.cli.report import main
+    from difnav_policy.evaluation.report import common_episodes, paired_difference, write_results
+
+    def rows(ids, success):
+        # three instructions per route: episode i is route i // 3
+        return [{"episode_id": str(i), "trajectory_id": str(i // 3), "scene_category": "stairs",
+                 "trajectory_length": 5.0, "navigation_error": 1.0, "oracle_success": 1.0,
+                 "success": bool(success(i)), "spl": 0.5, "ndtw": 0.5, "sdtw": 0.2,
+                 "collisions": float(i % 2)} for i in ids]
+
+    base = rows(range(12), lambda i: i < 6)          # routes 0, 1 succeed, routes 2, 3 fail
+    subset = rows(range(6, 12), lambda i: True)       # only routes 2 and 3, both now succeed
+    common = common_episodes({"lockstep": base, "robot": subset})
+    assert [r["episode_id"] for r in common["lockstep"]] == [str(i) for i in range(6, 12)]
+    diff = paired_difference(common["lockstep"], common["robot"])
+    assert diff["difference"] == 100.0 and diff["routes"] == 2 and diff["episodes"] == 6
+    assert diff["low"] == diff["high"] == 100.0   # every route differs alike
+    mixed = paired_difference(base, rows(range(12), lambda i: i < 3 or i >= 9))
+    assert mixed["difference"] == 0.0 and mixed["low"] < 0.0 < mixed["high"] and mixed["routes"] == 4
+    with pytest.raises(ValueError):
+        paired_difference(base, rows(range(20, 23), lambda i: True))
+
+    for label, data in (("lockstep", base), ("robot", subset)):
+        write_results(tmp_path / label, data, summarise(data))
+    out = tmp_path / "paired.md"
+    assert main(["--common", f"lockstep={tmp_path / 'lockstep'}", f"robot={tmp_path / 'robot'}",
+                 "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "| robot | 6 | 2 | +100.0 [+100.0, +100.0] | +0.00 [+0.00, +0.00] |" in printed
+    assert "| lockstep | 6 | 2 | 0.0 [0, 39] |" in printed and out.read_text().strip() == printed.strip()
+    for bad in ([f"lockstep={tmp_path / 'lockstep'}"], ["--common", "x", "y"],
+                [f"a={tmp_path / 'lockstep'}", f"b={tmp_path / 'missing'}"]):
+        with pytest.raises(SystemExit):
+            main(["--common", *bad] if bad[0] != "--common" else bad)

@@ -98,6 +98,72 @@ def comparison_table(summaries: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
+def read_episode_rows(folder: Path) -> list[dict]:
+    """The episodes.csv that evaluate and in_process write, as summarise() reads it (the
+    metrics as numbers: the CSV writes success as True/False)."""
+    with open(Path(folder) / "episodes.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    flags = {"True": 1.0, "False": 0.0}
+    for row in rows:
+        for _, key, _ in TABLE_METRICS:
+            if key in row:
+                row[key] = flags[row[key]] if row[key] in flags else float(row[key])
+    return rows
+
+
+def common_episodes(runs: dict[str, list[dict]]) -> dict[str, list[dict]]:
+    """Each run's rows restricted to the episode ids every run has, in the first run's order: so
+    that a run on a subset (fewer episodes per category) is compared on the same episodes."""
+    shared = set.intersection(*({row["episode_id"] for row in rows} for rows in runs.values()))
+    order = [row["episode_id"] for row in next(iter(runs.values())) if row["episode_id"] in shared]
+    return {label: sorted((row for row in rows if row["episode_id"] in shared),
+                          key=lambda row: order.index(row["episode_id"])) for label, rows in runs.items()}
+
+
+def paired_difference(base: list[dict], other: list[dict], key: str = "success",
+                      scale: float = 100.0, seed: int = 0) -> dict:
+    """other - base on the episodes both have, judged by route: the per-route mean difference
+    (instructions of one route are not independent), its mean, and a 95 % bootstrap interval over
+    routes (scipy.stats.bootstrap, percentile). The interval is the difference itself when every
+    route differs alike (nothing to resample)."""
+    from scipy.stats import bootstrap
+
+    values = {row["episode_id"]: float(row[key]) for row in base}
+    per_route = defaultdict(list)
+    for row in other:
+        if row["episode_id"] in values:
+            route = row.get("trajectory_id") or row["episode_id"]
+            per_route[route].append(float(row[key]) - values[row["episode_id"]])
+    if not per_route:
+        raise ValueError("the two runs share no episode")
+    diffs = np.array([np.mean(d) for d in per_route.values()]) * scale
+    mean = float(diffs.mean())
+    if len(diffs) < 2 or np.allclose(diffs, diffs[0]):
+        low = high = mean
+    else:
+        result = bootstrap((diffs,), np.mean, confidence_level=0.95, method="percentile",
+                           n_resamples=10000, rng=np.random.default_rng(seed))
+        low, high = float(result.confidence_interval.low), float(result.confidence_interval.high)
+    return {"difference": mean, "low": low, "high": high, "routes": len(diffs),
+            "episodes": sum(len(d) for d in per_route.values())}
+
+
+def paired_table(runs: dict[str, list[dict]]) -> str:
+    """Every run against the first on the same episodes: SR and collisions per episode, each
+    difference with its 95 % bootstrap interval over routes."""
+    labels = list(runs)
+    base = runs[labels[0]]
+    lines = [f"| run - {labels[0]} | episodes | routes | SR difference [95 % CI, routes] | "
+             "Coll. difference [95 % CI, routes] |", "|---|---:|---:|---|---|"]
+    for label in labels[1:]:
+        sr = paired_difference(base, runs[label], "success", 100.0)
+        coll = paired_difference(base, runs[label], "collisions", 1.0)
+        lines.append(f"| {label} | {sr['episodes']} | {sr['routes']} | {sr['difference']:+.1f} "
+                     f"[{sr['low']:+.1f}, {sr['high']:+.1f}] | {coll['difference']:+.2f} "
+                     f"[{coll['low']:+.2f}, {coll['high']:+.2f}] |")
+    return "\n".join(lines)
+
+
 def write_results(out_dir: Path, rows: list[dict], summary: dict, extra: dict | None = None) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "episodes.json").write_text(json.dumps(rows, indent=2))
