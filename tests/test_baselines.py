@@ -28,14 +28,14 @@ def test_oracle_bound_succeeds_on_every_episode(tiny_dataset, tmp_path, capsys):
 def test_forward_and_random_bounds_run_and_end(tiny_dataset, tmp_path):
     forward = evaluate(None, tiny_dataset, "val_seen", tmp_path / "forward", per_category=1,
                        plots=0, agent="forward", width=32, height=32,
-                       navigator_params={"stop_after": 2})
+                       node_params={"baseline": {"stop_after": 2}})
     rows = json.loads((tmp_path / "forward" / "episodes.json").read_text())
     assert len(rows) == 3 and forward["all"]["SR"] <= 100.0
     assert all(r["end_reason"] == "stop" and r["steps"] == 2 for r in rows), rows
 
     evaluate(None, tiny_dataset, "val_seen", tmp_path / "random", limit=1, plots=0,
              agent="random", width=32, height=32, max_steps=4,
-             navigator_params={"stop_probability": 0.0})
+             node_params={"baseline": {"stop_probability": 0.0}})
     rows = json.loads((tmp_path / "random" / "episodes.json").read_text())
     assert len(rows) == 1 and rows[0]["end_reason"] == "max_steps" and rows[0]["steps"] == 4
 

@@ -33,7 +33,8 @@ def test_evaluate_robot_runs_the_robot_stack_and_writes_the_same_columns(
     common = ["--checkpoint", str(tiny_checkpoint), "--dataset", str(tiny_dataset),
               "--split", "val_seen", "--episodes", "1", "--max-steps", "2", "--plots", "0"]
     assert main([*common, "--out", str(lockstep)]) == 0
-    assert main([*common, "--robot", "rotate", "--out", str(robot)]) == 0
+    assert main([*common, "--robot", "rotate", "--param", "navigator.arrival_tolerance:=0.1",
+                 "--out", str(robot)]) == 0
     with open(lockstep / "episodes.csv") as a, open(robot / "episodes.csv") as b:
         header, rows = next(csv.reader(a)), list(csv.DictReader(b))
     assert list(rows[0]) == header and len(rows) == 1
@@ -44,7 +45,25 @@ def test_evaluate_robot_runs_the_robot_stack_and_writes_the_same_columns(
         log = (robot / "logs" / f"{name}.log").read_text()
         assert "Traceback" not in log, (name, log[-2000:])
     assert "turn 1:" in (robot / "logs" / "panorama_assembler.log").read_text()
+    assert "a waypoint is reached within 0.10 m" in (robot / "logs" / "navigator.log").read_text()
 
 
 def test_evaluate_robot_refuses_a_bound():
     assert main(["--agent", "forward", "--robot", "four_cameras"]) == 2
+
+
+def test_evaluate_refuses_a_malformed_or_misplaced_param(capsys):
+    from difnav_policy.cli.evaluate import parse_node_params
+
+    assert parse_node_params(["navigator.arrival_tolerance:=0.1", "simulator.seed:=3",
+                              "navigator.sensor_reliability:=reliable"]) == {
+        "navigator": {"arrival_tolerance": 0.1, "sensor_reliability": "reliable"},
+        "simulator": {"seed": 3}}
+    for bad, message in ((["--param", "arrival_tolerance:=0.1"], "is not NODE.NAME:=VALUE"),
+                         (["--param", "navigator.x=1"], "is not NODE.NAME:=VALUE"),
+                         (["--param", "waypoint_follower.goal_tolerance:=0.1"],
+                          "no node waypoint_follower in this evaluation"),
+                         (["--robot", "four_cameras", "--param", "baseline.kind:=random"],
+                          "no node baseline")):
+        assert main(bad) == 2
+        assert message in capsys.readouterr().err

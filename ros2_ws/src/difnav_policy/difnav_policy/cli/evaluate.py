@@ -8,7 +8,8 @@ from pathlib import Path
 
 from ..evaluation import report
 from ..evaluation.robot import RIGS
-from ..evaluation.evaluate import AGENTS, __doc__ as DESCRIPTION, agent_observation, evaluate
+from ..evaluation.evaluate import (AGENTS, __doc__ as DESCRIPTION, agent_observation, check_node_params,
+                                   evaluate)
 from ..graph.params import LOW_LEVEL_MAX_STEPS
 
 
@@ -46,7 +47,29 @@ def parse_args(argv):
                              f"({', '.join(sorted(RIGS))}): robot-mode simulator, "
                              "panorama_assembler, asynchronous navigator and waypoint_follower, "
                              "each its own process, in simulated time")
+    parser.add_argument("--param", action="append", default=[], metavar="NODE.NAME:=VALUE",
+                        help="a parameter of one node of the stack, applied after its params "
+                             "file (e.g. navigator.arrival_tolerance:=0.1); repeatable")
     return parser.parse_args(argv)
+
+
+def parse_node_params(specs: list[str]) -> dict[str, dict]:
+    """`NODE.NAME:=VALUE` strings -> {node: {name: value}}, VALUE read as YAML (as `ros2 run
+    ... -p` reads it). A malformed one raises ValueError naming it."""
+    import yaml
+
+    params: dict[str, dict] = {}
+    for spec in specs:
+        key, sep, text = spec.partition(":=")
+        node, dot, name = key.partition(".")
+        if not sep or not dot or not node or not name:
+            raise ValueError(f"--param {spec!r} is not NODE.NAME:=VALUE")
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError as error:
+            raise ValueError(f"--param {spec!r}: the value is not YAML ({error})") from None
+        params.setdefault(node, {})[name] = value
+    return params
 
 
 def main(argv=None):
@@ -59,6 +82,8 @@ def main(argv=None):
         return 2
     try:
         agent_observation(args.agent, args.checkpoint, args.width, args.height)
+        node_params = parse_node_params(args.param)
+        check_node_params(node_params, args.agent, args.robot)
     except ValueError as error:
         print(f"evaluate: {error}", file=sys.stderr)
         return 2
@@ -69,7 +94,7 @@ def main(argv=None):
     summary = evaluate(args.checkpoint, dataset, args.split, args.out, args.per_category,
                        args.episodes, args.episode_ids, args.plots, args.seed, args.num_samples,
                        args.max_steps, args.timeout, agent=args.agent, width=args.width,
-                       height=args.height, robot=args.robot)
+                       height=args.height, robot=args.robot, node_params=node_params)
     print(report.markdown_table(summary))
     print(f"results in {args.out}/ (episodes.csv, summary.md, episode_*.png)")
     return 0

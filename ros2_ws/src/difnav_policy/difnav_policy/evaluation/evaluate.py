@@ -15,7 +15,7 @@ from pathlib import Path
 from difnav_policy.baselines.bounds import KINDS as BOUNDS
 from difnav_policy.episodes import select_episodes
 from difnav_policy.evaluation import report
-from difnav_policy.evaluation.robot import start_robot_stack
+from difnav_policy.evaluation.robot import ROBOT_NODES, start_robot_stack
 from difnav_policy.graph.params import checkpoint_observation, observation_fields, simulator_params
 from difnav_policy.graph.runner import run_episodes
 from difnav_policy.graph.stack import Stack
@@ -53,17 +53,21 @@ def agent_observation(agent: str, checkpoint: Path | None, width: int | None = N
 
 def evaluate(checkpoint: Path, dataset: Path, split: str, out_dir: Path, per_category=None,
              limit=None, episode_ids=None, plots: int = 6, seed: int = 0, num_samples: int = 0,
-             max_steps: int = 0, timeout: float = 600.0, navigator_params=None,
+             max_steps: int = 0, timeout: float = 600.0, node_params=None,
              agent: str = "difnav", width: int | None = None, height: int | None = None,
              robot: str | None = None) -> dict:
     """agent: "difnav" (the navigator with checkpoint) or a bound ("oracle", "random", "forward":
     the baseline node, checkpoint unused, views width x height, default 64 x 64).
-    navigator_params go to the agent's node. robot: a rig of evaluation.robot.RIGS: the
+    node_params: {node name: {parameter: value}} applied last to that node (the lock-step
+    stack's simulator and navigator or baseline; the robot stack's four nodes: stack_nodes()).
+    robot: a rig of evaluation.robot.RIGS: the
     navigator driven as on a robot (robot-mode simulator, panorama_assembler, asynchronous
     navigator, waypoint_follower) instead of lock-step."""
     observation = agent_observation(agent, checkpoint, width, height)
     if robot is not None and agent != "difnav":
         raise ValueError("--robot evaluates the navigator (agent difnav) only")
+    node_params = node_params or {}
+    check_node_params(node_params, agent, robot)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     r2r, episodes = select_episodes(dataset, split, per_category, limit, episode_ids)
@@ -71,19 +75,20 @@ def evaluate(checkpoint: Path, dataset: Path, split: str, out_dir: Path, per_cat
     with Stack(out_dir / "logs") as stack:
         if robot is not None:
             start_robot_stack(stack, robot, dataset, split, observation, seed, max_steps,
-                              checkpoint, num_samples, navigator_params)
+                              checkpoint, num_samples, node_params)
         else:
             stack.start("simulator", "difnav_sim", "simulator",
-                        params=simulator_params(dataset, split, observation, seed, max_steps))
+                        params={**simulator_params(dataset, split, observation, seed, max_steps),
+                                **node_params.get("simulator", {})})
             if agent == "difnav":
                 stack.start("navigator", "difnav_policy", "navigator",
                             params={"checkpoint": str(checkpoint), "num_samples": num_samples,
-                                    "seed": seed, **(navigator_params or {})})
+                                    "seed": seed, **node_params.get("navigator", {})})
             else:
                 stack.start("baseline", "difnav_policy", "baseline",
                             params={"kind": agent, "seed": seed,
                                     "waypoint_spacing": float(observation["oracle_radius"]),
-                                    **(navigator_params or {})})
+                                    **node_params.get("baseline", {})})
         runs, failures = run_episodes(stack, episodes, split, timeout,
                                       f"evaluate {agent} {split}" + (f" robot {robot}" if robot else ""))
     wall = time.monotonic() - began
@@ -96,6 +101,21 @@ def evaluate(checkpoint: Path, dataset: Path, split: str, out_dir: Path, per_cat
         "episodes_per_hour": 3600.0 * len(runs) / wall if wall > 0 else 0.0})
     plot_runs(runs[:plots], r2r, out_dir)
     return summary
+
+
+def stack_nodes(agent: str = "difnav", robot: str | None = None) -> tuple[str, ...]:
+    """The node names of an evaluation's stack (what node_params and `--param` may name)."""
+    if robot is not None:
+        return ROBOT_NODES
+    return ("simulator", "navigator" if agent == "difnav" else "baseline")
+
+
+def check_node_params(node_params: dict, agent: str = "difnav", robot: str | None = None) -> None:
+    """ValueError when node_params names a node the evaluation does not run."""
+    unknown = sorted(set(node_params) - set(stack_nodes(agent, robot)))
+    if unknown:
+        raise ValueError(f"no node {', '.join(unknown)} in this evaluation (its nodes: "
+                         f"{', '.join(stack_nodes(agent, robot))})")
 
 
 def plot_runs(runs, r2r, out_dir: Path) -> None:

@@ -21,6 +21,7 @@ from pathlib import Path
 from difnav_policy.graph.stack import config_file, params_file_args
 
 DEFAULT_MAX_STEPS = 75  # the simulator's, DifNav's decision budget per episode
+ROBOT_NODES = ("simulator", "panorama_assembler", "navigator", "waypoint_follower")
 
 
 @dataclass(frozen=True)
@@ -45,28 +46,33 @@ RIGS = {
 
 def start_robot_stack(stack, rig: str, dataset: Path, split: str, observation: dict, seed: int,
                       max_steps: int, checkpoint: Path, num_samples: int,
-                      navigator_params: dict | None = None) -> None:
-    """The four processes of `evaluate --robot RIG` on stack (a graph.stack.Stack)."""
+                      node_params: dict | None = None) -> None:
+    """The four processes of `evaluate --robot RIG` on stack (a graph.stack.Stack); node_params:
+    {node name (ROBOT_NODES): {parameter: value}}, applied after the rig's."""
     if rig not in RIGS:
         raise ValueError(f"unknown robot rig {rig!r}; expected one of {', '.join(RIGS)}")
     spec = RIGS[rig]
     sim_time = {"use_sim_time": True}
+    extra = {name: (node_params or {}).get(name, {}) for name in ROBOT_NODES}
     steps = max_steps or observation.get("max_steps", 0) or DEFAULT_MAX_STEPS
     stack.start("simulator", "difnav_sim", "simulator",
                 extra_args=params_file_args(config_file("difnav_sim", "simulator_robot.yaml")),
                 params={"mode": "robot", "rig": spec.simulator_rig, "dataset": str(dataset),
                         "split": split, "auto_start": False, "seed": seed,
                         "max_depth": observation["max_depth"],
-                        "max_steps": steps, "max_episode_time": steps * spec.seconds_per_step})
+                        "max_steps": steps, "max_episode_time": steps * spec.seconds_per_step,
+                        **extra["simulator"]})
     stack.start("panorama_assembler", "difnav_policy", "panorama_assembler",
                 extra_args=params_file_args(config_file("difnav_policy", spec.assembler_params)),
                 params={**sim_time, "mode": spec.assembler_mode,
                         "num_views": observation["num_views"], "width": observation["width"],
-                        "height": observation["height"], "max_depth": observation["max_depth"]})
+                        "height": observation["height"], "max_depth": observation["max_depth"],
+                        **extra["panorama_assembler"]})
     stack.start("navigator", "difnav_policy", "navigator",
                 extra_args=params_file_args(config_file("difnav_policy", "navigator_robot.yaml")),
                 params={**sim_time, "checkpoint": str(checkpoint), "num_samples": num_samples,
-                        "seed": seed, **(navigator_params or {})})
+                        "seed": seed, **extra["navigator"]})
     stack.start("waypoint_follower", "difnav_policy", "waypoint_follower",
                 extra_args=params_file_args(config_file("difnav_policy", "waypoint_follower.yaml")),
-                params={**sim_time, **({"publish_zero_when_idle": False} if rig == "rotate" else {})})
+                params={**sim_time, **({"publish_zero_when_idle": False} if rig == "rotate" else {}),
+                        **extra["waypoint_follower"]})

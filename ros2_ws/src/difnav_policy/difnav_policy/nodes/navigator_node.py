@@ -96,6 +96,11 @@ class NavigatorNode(Node):
             timeout=self.get_parameter("arrival_timeout").value,
             no_progress_timeout=self.get_parameter("no_progress_timeout").value,
             min_progress=defaults.min_progress))
+        if self.arrival is not None:
+            c = self.arrival.config
+            self.get_logger().info(f"asynchronous decisions: a waypoint is reached within "
+                                   f"{c.tolerance:.2f} m, after {c.no_progress_timeout:.1f} s without "
+                                   f"progress, or after {c.timeout:.1f} s")
 
         path = self.get_parameter("checkpoint").value
         device = self.get_parameter("device").value
