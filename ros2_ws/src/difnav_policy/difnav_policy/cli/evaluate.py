@@ -41,7 +41,10 @@ def parse_args(argv):
                         help="decisions per episode before it ends (0: the simulator's, DifNav's 75; "
                              f"{LOW_LEVEL_MAX_STEPS} for a discrete-action checkpoint)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--timeout", type=float, default=600.0, help="seconds per episode")
+    parser.add_argument("--timeout", type=float, default=600.0,
+                        help="wall seconds per episode (default 600; with --robot at least three "
+                             "times the episode's simulated-time budget); an episode past it is "
+                             "listed under failures in summary.json, not scored")
     parser.add_argument("--robot", choices=sorted(RIGS), default=None, metavar="RIG",
                         help="drive the navigator as on a robot with this camera rig "
                              f"({', '.join(sorted(RIGS))}): robot-mode simulator, "

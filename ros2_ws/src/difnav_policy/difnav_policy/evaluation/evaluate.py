@@ -15,7 +15,7 @@ from pathlib import Path
 from difnav_policy.baselines.bounds import KINDS as BOUNDS
 from difnav_policy.episodes import select_episodes
 from difnav_policy.evaluation import report
-from difnav_policy.evaluation.robot import ROBOT_NODES, start_robot_stack
+from difnav_policy.evaluation.robot import ROBOT_NODES, episode_timeout, start_robot_stack
 from difnav_policy.graph.params import checkpoint_observation, observation_fields, simulator_params
 from difnav_policy.graph.runner import run_episodes
 from difnav_policy.graph.stack import Stack
@@ -60,9 +60,10 @@ def evaluate(checkpoint: Path, dataset: Path, split: str, out_dir: Path, per_cat
     the baseline node, checkpoint unused, views width x height, default 64 x 64).
     node_params: {node name: {parameter: value}} applied last to that node (the lock-step
     stack's simulator and navigator or baseline; the robot stack's four nodes: stack_nodes()).
-    robot: a rig of evaluation.robot.RIGS: the
-    navigator driven as on a robot (robot-mode simulator, panorama_assembler, asynchronous
-    navigator, waypoint_follower) instead of lock-step."""
+    robot: a rig of evaluation.robot.RIGS: the navigator driven as on a robot (robot-mode
+    simulator, panorama_assembler, asynchronous navigator, waypoint_follower) instead of
+    lock-step; its episodes get at least episode_timeout() wall seconds. timeout: wall seconds
+    per episode; one past it is listed in the failures, not scored."""
     observation = agent_observation(agent, checkpoint, width, height)
     if robot is not None and agent != "difnav":
         raise ValueError("--robot evaluates the navigator (agent difnav) only")
@@ -72,6 +73,8 @@ def evaluate(checkpoint: Path, dataset: Path, split: str, out_dir: Path, per_cat
     out_dir.mkdir(parents=True, exist_ok=True)
     r2r, episodes = select_episodes(dataset, split, per_category, limit, episode_ids)
     began = time.monotonic()
+    if robot is not None:
+        timeout = episode_timeout(robot, observation, max_steps, timeout)
     with Stack(out_dir / "logs") as stack:
         if robot is not None:
             start_robot_stack(stack, robot, dataset, split, observation, seed, max_steps,

@@ -44,6 +44,24 @@ RIGS = {
 }
 
 
+# A robot episode's wall-clock allowance against its simulated-time budget: simulated time runs
+# at most real time, and slower on a loaded machine (a third of real time still ends in time).
+WALL_PER_SIMULATED_SECOND = 3.0
+
+
+def episode_steps(observation: dict, max_steps: int) -> int:
+    """Decisions per robot episode: max_steps, else the checkpoint's, else DifNav's 75."""
+    return max_steps or observation.get("max_steps", 0) or DEFAULT_MAX_STEPS
+
+
+def episode_timeout(rig: str, observation: dict, max_steps: int, timeout: float) -> float:
+    """The wall seconds an `evaluate --robot RIG` episode may take: at least timeout, and enough
+    for the simulator's max_episode_time (steps x the rig's seconds_per_step) at a third of real
+    time; a rotate episode of 75 decisions has 900 s of simulated time."""
+    budget = episode_steps(observation, max_steps) * RIGS[rig].seconds_per_step
+    return max(timeout, WALL_PER_SIMULATED_SECOND * budget)
+
+
 def start_robot_stack(stack, rig: str, dataset: Path, split: str, observation: dict, seed: int,
                       max_steps: int, checkpoint: Path, num_samples: int,
                       node_params: dict | None = None) -> None:
@@ -54,7 +72,7 @@ def start_robot_stack(stack, rig: str, dataset: Path, split: str, observation: d
     spec = RIGS[rig]
     sim_time = {"use_sim_time": True}
     extra = {name: (node_params or {}).get(name, {}) for name in ROBOT_NODES}
-    steps = max_steps or observation.get("max_steps", 0) or DEFAULT_MAX_STEPS
+    steps = episode_steps(observation, max_steps)
     stack.start("simulator", "difnav_sim", "simulator",
                 extra_args=params_file_args(config_file("difnav_sim", "simulator_robot.yaml")),
                 params={"mode": "robot", "rig": spec.simulator_rig, "dataset": str(dataset),
