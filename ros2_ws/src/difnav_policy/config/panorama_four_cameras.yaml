@@ -19,6 +19,7 @@ panorama_assembler:
     queue_size: 10                # images kept per stream while waiting for a match
     projection_distance: 3.0      # camera offsets: rays matched at this distance [m]; 0 = infinity
     rgb_supersample: 1            # colour samples per pixel and axis (1 = nearest neighbour)
+    fill: miss                    # uncovered pixels: miss (rgb 0, depth max_depth) or nearest (the nearest covered pixel of the view)
     frame_id: base_link
     cameras: [front, left, back, right]
     front:

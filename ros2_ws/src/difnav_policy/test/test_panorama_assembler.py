@@ -128,6 +128,43 @@ def test_a_two_camera_rig_leaves_gaps_with_the_documented_fill():
     assert not uncovered[0, 32, 32] and uncovered[3, 32, 32]
 
 
+def test_the_nearest_fill_continues_each_view_from_its_covered_pixels():
+    view = ViewSpec()
+    model = PinholeCamera.from_hfov(160, 120, math.radians(90))  # 4:3: top and bottom bands unseen
+    cameras = rig(model)
+    rows = np.repeat(np.linspace(0, 250, 120).astype(np.uint8)[:, None], 160, axis=1)
+    colour = np.stack([rows, rows, np.full_like(rows, 7)], axis=-1)  # brighter downwards
+    depth = np.repeat(np.linspace(1.0, 5.0, 120, dtype=np.float32)[:, None], 160, axis=1)
+    miss_rgb, miss_depth, coverage = build_maps(view, cameras).assemble(
+        *images(cameras, colour, depth))
+    rgb, depth_out, same = build_maps(view, cameras, fill="nearest").assemble(
+        *images(cameras, colour, depth))
+    np.testing.assert_array_equal(same, coverage)  # coverage still says what is real
+    uncovered = (miss_rgb == 0).all(axis=-1)
+    assert 0.1 < uncovered.mean() < 0.3 and not uncovered[:, 32, :].any()
+    np.testing.assert_array_equal(rgb[~uncovered], miss_rgb[~uncovered])  # seen pixels unchanged
+    np.testing.assert_array_equal(depth_out[~uncovered], miss_depth[~uncovered])
+    assert (rgb[..., 2] == 7).all() and (depth_out < view.max_depth).all()  # nothing left black
+    # the top band repeats the darkest seen row above it, the bottom band the brightest below
+    column = rgb[0, :, 32, 0]
+    top, bottom = np.flatnonzero(~uncovered[0, :, 32])[[0, -1]]
+    assert (column[:top] == column[top]).all() and (column[bottom:] == column[bottom]).all()
+    assert column[top] < column[bottom]
+    with pytest.raises(ValueError, match="fill must be one of miss, nearest"):
+        build_maps(view, cameras, fill="black")
+
+
+def test_the_nearest_fill_leaves_views_no_camera_sees():
+    view = ViewSpec()
+    cameras = rig(PinholeCamera.from_hfov(640, 480, math.radians(90)), yaws=(0.0, 180.0))
+    maps = build_maps(view, cameras, fill="nearest")
+    rgb, depth, coverage = maps.assemble(*images(cameras, np.full((480, 640, 3), 255, np.uint8),
+                                                 np.full((480, 640), 1.0, np.float32)))
+    assert coverage[3] == 0.0 and coverage[2] > 0.2
+    assert (rgb[0] == 255).all() and (rgb[2] == 255).all()  # seen in part: continued
+    assert (rgb[3] == 0).all() and (depth[3] == view.max_depth).all()  # seen nowhere: the miss fill
+
+
 def test_a_missing_image_fills_its_pixels_and_lowers_the_coverage():
     view = ViewSpec()
     model = PinholeCamera.from_hfov(480, 480, math.radians(120))

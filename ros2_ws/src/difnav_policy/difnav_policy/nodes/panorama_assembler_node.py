@@ -60,7 +60,7 @@ from difnav_common.qos import (CAMERA_QOS, CMD_VEL_PUBLISHER_QOS, COMMAND_QOS, P
                               STATUS_QOS, sensor_reader_qos)
 from difnav_common.signals import run_node
 from difnav_msgs.msg import Panorama, StopDecision
-from difnav_policy.robot.assembler import (AssemblerInputError, CameraPose, EquirectCamera,
+from difnav_policy.robot.assembler import (FILLS, AssemblerInputError, CameraPose, EquirectCamera,
                                            PinholeCamera, SourceCamera, SourceImage, ViewSpec,
                                            build_maps)
 from difnav_policy.robot.rotate import RotateCapture, RotateConfig, wrap
@@ -140,7 +140,13 @@ class PanoramaAssemblerNode(Node):
         self.rgb_supersample = p("rgb_supersample", 1, "colour samples per pixel and axis, "
                                  "averaged (1: nearest neighbour, like the renderer's one ray "
                                  "per pixel); depth is always nearest")
+        self.fill = p("fill", "miss", "what pixels no camera covers read: miss (rgb 0, depth "
+                      "max_depth, as a ray that hits nothing in the simulator) or nearest (the "
+                      "nearest covered pixel of the same view: the top and bottom bands of 4:3 "
+                      "cameras continue the ceiling and floor)")
         self.frame_id = p("frame_id", "base_link", "frame_id of the published panorama")
+        if self.fill not in FILLS:
+            raise ValueError(f"fill must be one of {', '.join(FILLS)}, got {self.fill!r}")
         if mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
         if self.rgb_supersample < 1:
@@ -269,7 +275,8 @@ class PanoramaAssemblerNode(Node):
             rgb.append(kinds.get("rgb", (None, None))[1])
             depth.append(kinds.get("depth", (None, None))[1])
         try:
-            maps = build_maps(self.view, cameras, self.projection_distance, self.rgb_supersample)
+            maps = build_maps(self.view, cameras, self.projection_distance, self.rgb_supersample,
+                              fill=self.fill)
             rgb_views, depth_views, _ = maps.assemble(rgb, depth)
         except (AssemblerInputError, ValueError) as error:
             self.throttle("assemble", f"dropping a turn's panorama: {error}")
@@ -430,15 +437,17 @@ class PanoramaAssemblerNode(Node):
             cameras.append(SourceCamera(name=name, pose=pose, rgb=kinds.get("rgb"),
                                         depth=kinds.get("depth")))
         started = time.perf_counter()
-        self.maps = build_maps(self.view, cameras, self.projection_distance, self.rgb_supersample)
+        self.maps = build_maps(self.view, cameras, self.projection_distance, self.rgb_supersample,
+                               fill=self.fill)
         self.maps_key = models
         elapsed = time.perf_counter() - started
         coverage = self.maps.coverage
         text = " ".join(f"{c:.2f}" for c in coverage)
         self.get_logger().info(
             f"maps built in {elapsed * 1e3:.0f} ms; coverage per view (heading order, rgb and "
-            f"depth): {text} (mean {coverage.mean():.3f}); uncovered pixels read rgb 0, depth "
-            f"max_depth")
+            f"depth): {text} (mean {coverage.mean():.3f}); uncovered pixels read "
+            + ("the nearest covered pixel of their view" if self.fill == "nearest"
+               else "rgb 0, depth max_depth (fill:=nearest continues the views instead)"))
         if coverage.min() < 1.0:
             self.get_logger().warning(
                 f"{(1.0 - coverage.mean()) * 100:.1f}% of the panorama is seen by no camera "

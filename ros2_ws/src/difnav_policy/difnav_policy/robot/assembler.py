@@ -59,6 +59,11 @@ reads a NaN depth as, so the policy sees an uncovered region as it saw "nothing 
 training rather than as a wall at the lens (depth 0 never occurs in training). Beware that this
 reads as open space: PanoramaMaps.coverage ([V], the fraction of each view's pixels with both rgb
 and depth sources; rgb only when no camera has depth) says how much of each view is real.
+With fill "nearest" (build_maps), each pixel no camera of the rig covers copies instead the
+nearest covered pixel of its own view (scipy.ndimage.distance_transform_edt, precomputed with
+the maps): the top and bottom bands of 4:3 cameras then continue the ceiling and floor above and
+below them, as a full view would show them, instead of reading as open space. Pixels of a camera
+that sent no image keep the miss fill, and so do views that no camera covers at all.
 Invalid depth values (NaN, 0 and negatives: "no return"; 16UC1 0 mm is REP 118's "no return",
 and a real depth camera never measures 0 m) and +inf ("too far", REP 117) read as max_depth too;
 -inf ("too close", REP 117) reads as 0. Every depth is clipped to [0, max_depth].
@@ -95,6 +100,7 @@ DEPTH_ENCODINGS: dict[str, tuple[str, float]] = {
 }
 KINDS = ("rgb", "depth")
 RGB_FILL = 0
+FILLS = ("miss", "nearest")  # what uncovered pixels read (see the module docstring)
 # Normalised image radius (tan of the angle off axis) up to which a distortion model is searched
 # for its monotonic range: 8 is about 83 degrees off axis.
 _MAX_RADIUS = 8.0
@@ -516,6 +522,9 @@ class PanoramaMaps:
     depth_coverage: np.ndarray  # float [V]: with a depth source
     coverage: np.ndarray  # float [V]: with both (colour only when no camera has depth)
     _rgb_count: np.ndarray = field(repr=False, default=None)  # [V*H*W] covered sub-pixels
+    # fill "nearest": flat pixels [V*H*W] no camera covers, and the covered pixel each copies
+    _fill_rgb: tuple[np.ndarray, np.ndarray] | None = field(repr=False, default=None)
+    _fill_depth: tuple[np.ndarray, np.ndarray] | None = field(repr=False, default=None)
 
     def expected_size(self, camera: int, kind: str) -> tuple[int, int] | None:
         """(width, height) the camera's image of this kind must have; None when unused."""
@@ -600,6 +609,10 @@ class PanoramaMaps:
             out_rgb = np.full((pixels, 3), RGB_FILL, dtype=np.uint8)
             out_rgb[covered] = np.rint(total[covered] / count[covered, None]).astype(np.uint8)
 
+        if self._fill_rgb is not None:
+            out_rgb[self._fill_rgb[0]] = out_rgb[self._fill_rgb[1]]
+        if self._fill_depth is not None:
+            out_depth[self._fill_depth[0]] = out_depth[self._fill_depth[1]]
         coverage = self.coverage
         if missing or any(depth[st.camera] is None for st in self.depth):
             coverage = self._frame_coverage(rgb, depth)
@@ -685,16 +698,41 @@ def _slot_major(index: np.ndarray, view: ViewSpec, s: int) -> np.ndarray:
     return ((i * s + j) * pixels + (v_ * view.height + h_) * view.width + w_).astype(np.intp)
 
 
+def nearest_covered(covered: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """covered [V, H, W] bool -> (flat uncovered pixels, flat covered pixel of the same view
+    nearest to each), or None when nothing is to be filled. Views without any covered pixel are
+    left out (nothing to copy from)."""
+    from scipy.ndimage import distance_transform_edt
+
+    v, h, w = covered.shape
+    targets, sources = [], []
+    for i in range(v):
+        if covered[i].all() or not covered[i].any():
+            continue
+        rows, cols = distance_transform_edt(~covered[i], return_distances=False, return_indices=True)
+        hole = np.flatnonzero(~covered[i])
+        targets.append(i * h * w + hole)
+        sources.append(i * h * w + (rows.reshape(-1) * w + cols.reshape(-1))[hole])
+    if not targets:
+        return None
+    return np.concatenate(targets).astype(np.intp), np.concatenate(sources).astype(np.intp)
+
+
 def build_maps(view: ViewSpec, cameras: Sequence[SourceCamera], projection_distance: float = 3.0,
-               rgb_supersample: int = 1, origin: Sequence[float] | None = None) -> PanoramaMaps:
+               rgb_supersample: int = 1, origin: Sequence[float] | None = None,
+               fill: str = "miss") -> PanoramaMaps:
     """Precompute, for every pixel of every view, the camera and pixel that see it (see the
     module docstring for the geometry). projection_distance [m]: the distance at which target
     rays are matched to camera rays (inf or 0: at infinity); rgb_supersample: s x s colour
     samples averaged per pixel (1: nearest neighbour); origin: the panorama's centre on
-    base_link (default: base_link's x, y at the cameras' mean height)."""
+    base_link (default: base_link's x, y at the cameras' mean height); fill (FILLS): what the
+    pixels no camera covers read, "miss" (rgb 0, depth max_depth) or "nearest" (the nearest
+    covered pixel of the view)."""
     cameras = tuple(cameras)
     if not cameras:
         raise ValueError("no cameras")
+    if fill not in FILLS:
+        raise ValueError(f"fill must be one of {', '.join(FILLS)}, got {fill!r}")
     s = int(rgb_supersample)
     if s < 1 or s != rgb_supersample:
         raise ValueError(f"rgb_supersample must be an integer >= 1, got {rgb_supersample!r}")
@@ -724,9 +762,13 @@ def build_maps(view: ViewSpec, cameras: Sequence[SourceCamera], projection_dista
     has_depth = any(c.depth is not None for c in cameras)
     coverage = (rgb_covered & depth_covered).reshape(v, -1).mean(axis=1) if has_depth \
         else rgb_coverage
+    nearest = fill == "nearest"
     return PanoramaMaps(view=view, cameras=cameras, supersample=s, rgb=rgb_maps, depth=depth_maps,
                         rgb_coverage=rgb_coverage, depth_coverage=depth_coverage,
-                        coverage=coverage, _rgb_count=count)
+                        coverage=coverage, _rgb_count=count,
+                        _fill_rgb=nearest_covered(rgb_covered.reshape(v, h, w)) if nearest else None,
+                        _fill_depth=nearest_covered(depth_covered.reshape(v, h, w))
+                        if nearest and has_depth else None)
 
 
 def equirect_rig(rgb_size: tuple[int, int] | None, depth_size: tuple[int, int] | None = None,
