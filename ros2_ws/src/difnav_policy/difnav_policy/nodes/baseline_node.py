@@ -118,6 +118,7 @@ class BaselineNode(Node):
 
     def on_odometry(self, msg: Odometry):
         self.odometry = msg
+        self.gate.observe(msg)
         self.decide()
 
     def on_panorama(self, msg: Panorama):

@@ -167,6 +167,7 @@ class NavigatorNode(Node):
 
     def on_odometry(self, msg: Odometry):
         self.odometry = msg
+        self.gate.observe(msg)
         if self.arrival is not None and self.active:
             pose = pose_from_odometry(msg)
             reason = self.arrival.update(pose[:2], Time.from_msg(msg.header.stamp).nanoseconds / 1e9)
