@@ -207,11 +207,13 @@ def test_paper_table_measures_each_bundled_checkpoint_afresh(run_dir, capsys):
     runner = TableRecorder(run_dir)
     assert paper.table(run_dir, protocol, checkpoints, runner=runner) == 0
     evaluated = [args[args.index("--checkpoint") + 1] for _, _, args in runner.calls]
-    assert [Path(c).name for c in evaluated] == ["open_area.pt", "stairs.pt"]
+    assert sorted(Path(c).name for c in evaluated) == ["open_area.pt", "stairs.pt"]  # side by side
     assert all(args[args.index("--split") + 1] == "val_seen" for _, _, args in runner.calls)
     ids = runner.calls[0][2][runner.calls[0][2].index("--episode-ids") + 1]
     assert len(Path(ids).read_text().split()) == 9  # the whole val_seen of the scene
-    assert len((run_dir / "episodes.csv").read_text().splitlines()) == 1 + 4
+    lines = (run_dir / "episodes.csv").read_text().splitlines()
+    assert [line.split(",")[0] for line in lines[1:]] == \
+        ["open_area-1", "open_area-2", "stairs-1", "stairs-2"]  # in category order
     text = capsys.readouterr().out
     assert "no checkpoint" in text and "93.3" in text
     runner = TableRecorder(run_dir)

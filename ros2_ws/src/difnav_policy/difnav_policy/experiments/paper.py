@@ -27,6 +27,7 @@ import random
 import subprocess
 import sys
 from collections import defaultdict
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -464,18 +465,29 @@ def table(out: Path, protocol: PaperProtocol, checkpoints: Path, runner: Runner 
               f"train them with scripts/reproduce_paper.sh", file=sys.stderr)
         return 2
     out.mkdir(parents=True, exist_ok=True)
-    runner = runner or Runner(out, threads=2)
+    # One process per checkpoint, side by side, one thread each: the in-process loop is mostly
+    # serial, so three of them share 2 cores better than one after the other with 2 threads.
+    runner = runner or Runner(out, threads=1)
     dataset = out / "dataset"
     if not (dataset / "dataset.json").exists():
         runner.call("dataset", MAKE_DATASET, make_dataset_args(protocol, dataset))
     ids = episode_ids(dataset, protocol)
-    rows, summaries = [], {}
-    for category in tqdm(present, desc="paper table", unit="checkpoint"):
+
+    def measure(category):
         ids_file = out / f"{category}_val_seen.txt"
         ids_file.write_text("\n".join(ids[category]["val_seen"]) + "\n")
         (out / category / "summary.json").unlink(missing_ok=True)
-        summaries[category] = runner.evaluate(category, dataset, "val_seen", ids_file,
-                                              checkpoints / f"{category}.pt", out / category)
+        return runner.evaluate(category, dataset, "val_seen", ids_file,
+                               checkpoints / f"{category}.pt", out / category)
+
+    with ThreadPoolExecutor(max_workers=len(present)) as pool:
+        futures = {category: pool.submit(measure, category) for category in present}
+        for future in tqdm(as_completed(futures.values()), total=len(futures), desc="paper table",
+                           unit="checkpoint"):
+            future.result()
+    summaries = {category: future.result() for category, future in futures.items()}
+    rows = []
+    for category in present:
         with open(out / category / "episodes.csv", newline="") as f:
             rows += list(csv.DictReader(f))
     with open(out / "episodes.csv", "w", newline="") as f:
