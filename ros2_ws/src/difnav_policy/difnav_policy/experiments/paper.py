@@ -17,7 +17,6 @@ one process, the same semantics and bags as `dagger collect` through the ROS gra
 
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import gzip
