@@ -16,7 +16,7 @@ panorama_assembler:
     queue_size: 10
     projection_distance: 3.0      # only matters when the camera sits off base_link's vertical axis
     rgb_supersample: 1            # colour samples per pixel and axis (1 = nearest neighbour)
-    fill: miss                    # uncovered pixels: miss (rgb 0, depth max_depth) or nearest (the nearest covered pixel of the view)
+    fill: nearest                 # uncovered pixels: nearest (the nearest covered pixel of the view) or miss (rgb 0, depth max_depth)
     frame_id: base_link
     equirect:
       rgb_topic: /camera_360/image_raw

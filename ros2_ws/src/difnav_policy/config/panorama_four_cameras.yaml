@@ -5,8 +5,9 @@
 # Coverage: a 640x480 camera of 90-100 deg HFOV sees about 74-84 deg vertically, less than the
 # policy's square 90 deg views, so their top and bottom bands stay uncovered (about 0.77 of each
 # view is covered at 90 deg HFOV, 0.90 at 100 deg, 1.0 needs about 125 deg; the node logs the
-# figure and publishes it on ~/coverage). Uncovered pixels read rgb 0 and depth max_depth, as a
-# ray that hits nothing does in the simulator.
+# figure and publishes it on ~/coverage). Uncovered pixels copy the nearest covered pixel of
+# their view (fill: nearest); fill: miss reads them as rgb 0 and depth max_depth, as a ray that
+# hits nothing does in the simulator, which the policy takes for open space.
 panorama_assembler:
   ros__parameters:
     mode: cameras                 # cameras: N pinhole cameras; equirect: one 360 camera
@@ -19,7 +20,7 @@ panorama_assembler:
     queue_size: 10                # images kept per stream while waiting for a match
     projection_distance: 3.0      # camera offsets: rays matched at this distance [m]; 0 = infinity
     rgb_supersample: 1            # colour samples per pixel and axis (1 = nearest neighbour)
-    fill: miss                    # uncovered pixels: miss (rgb 0, depth max_depth) or nearest (the nearest covered pixel of the view)
+    fill: nearest                 # uncovered pixels: nearest (the nearest covered pixel of the view) or miss (rgb 0, depth max_depth)
     frame_id: base_link
     cameras: [front, left, back, right]
     front:

@@ -17,7 +17,7 @@ panorama_assembler:
     queue_size: 10
     projection_distance: 3.0
     rgb_supersample: 1
-    fill: miss                    # uncovered pixels: miss (rgb 0, depth max_depth) or nearest (the nearest covered pixel of the view)
+    fill: nearest                 # uncovered pixels: nearest (the nearest covered pixel of the view) or miss (rgb 0, depth max_depth)
     frame_id: base_link
     rotate:
       angular_velocity: 1.0       # [rad/s] turning speed, counter-clockwise

@@ -214,6 +214,23 @@ def test_rig_file():
     assert rig.cameras[1].pose.yaw == pytest.approx(math.pi / 2)
     equirect = load_rig(package_share_file("config/panorama_equirect.yaml"))
     assert equirect.cameras[0].equirect
+    assert rig.fill == equirect.fill == "nearest"  # the node's default: the panoramas it publishes
+
+
+def test_rig_file_fill_is_read_and_checked(tmp_path):
+    import yaml
+
+    params = yaml.safe_load(RIG.read_text())
+    node = next(iter(params))
+    params[node]["ros__parameters"]["fill"] = "miss"
+    miss = tmp_path / "miss.yaml"
+    miss.write_text(yaml.safe_dump(params))
+    assert load_rig(miss).fill == "miss"
+    params[node]["ros__parameters"]["fill"] = "black"
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(params))
+    with pytest.raises(RobotBagError, match="fill must be one of miss, nearest"):
+        load_rig(bad)
 
 
 def test_train_on_robot_bags(robot_dir, tmp_path, caplog):

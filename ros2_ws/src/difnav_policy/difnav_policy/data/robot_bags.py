@@ -12,7 +12,8 @@ What a robot bag must hold, and where each input comes from:
 
 - the camera rig: a panorama_assembler params file (config/panorama_four_cameras.yaml or
   config/panorama_equirect.yaml: the same keys the node reads, with the node's defaults): the
-  camera names, topics and poses on base_link, projection_distance, rgb_supersample and slop.
+  camera names, topics and poses on base_link, projection_distance, rgb_supersample, fill and
+  slop.
   Precedence: a sidecar `rig.yaml` inside the bag directory, else `--robot-rig` (one rig for
   every robot bag of the run). The views are the policy's: num_views and max_depth of the
   policy's config (the file's width, height and hfov_deg set the view size and field of view);
@@ -66,6 +67,8 @@ import yaml
 from rosbags.rosbag2 import Reader
 
 from ..robot.assembler import (
+    DEFAULT_FILL,
+    FILLS,
     AssemblerInputError,
     CameraPose,
     EquirectCamera,
@@ -123,6 +126,7 @@ class RobotRig:
     rgb_supersample: int = 1
     slop: float = 0.05
     source: str = ""
+    fill: str = DEFAULT_FILL
 
     def streams(self) -> list[tuple[int, str, str]]:
         """(camera index, kind, topic) of every image stream, in the rig's order."""
@@ -250,7 +254,10 @@ def load_rig(path: str | os.PathLike, num_views: int | None = None,
     slop = _number(params, "slop", 0.05, source)
     if slop < 0:
         raise RobotBagError(f"rig {source}: slop must be >= 0 s")
-    return RobotRig(tuple(cameras), view, projection, int(supersample), slop, source)
+    fill = str(params.get("fill", DEFAULT_FILL))
+    if fill not in FILLS:
+        raise RobotBagError(f"rig {source}: fill must be one of {', '.join(FILLS)}, got {fill!r}")
+    return RobotRig(tuple(cameras), view, projection, int(supersample), slop, source, fill)
 
 
 @dataclass(frozen=True)
@@ -590,7 +597,7 @@ def read_robot_bag(path: str | os.PathLike, options: RobotBagOptions | None = No
 
     maps = None
     if images:
-        maps = build_maps(rig.view, cameras, rig.projection_distance, rig.rgb_supersample)
+        maps = build_maps(rig.view, cameras, rig.projection_distance, rig.rgb_supersample, fill=rig.fill)
         frames = _read_frames(bag, rig, [sets[i][1] for i, _ in chosen])
     decisions = []
     headings = rig.view.headings()

@@ -60,9 +60,9 @@ from difnav_common.qos import (CAMERA_QOS, CMD_VEL_PUBLISHER_QOS, COMMAND_QOS, P
                               STATUS_QOS, sensor_reader_qos)
 from difnav_common.signals import run_node
 from difnav_msgs.msg import Panorama, StopDecision
-from difnav_policy.robot.assembler import (FILLS, AssemblerInputError, CameraPose, EquirectCamera,
-                                           PinholeCamera, SourceCamera, SourceImage, ViewSpec,
-                                           build_maps)
+from difnav_policy.robot.assembler import (DEFAULT_FILL, FILLS, AssemblerInputError, CameraPose,
+                                           EquirectCamera, PinholeCamera, SourceCamera,
+                                           SourceImage, ViewSpec, build_maps)
 from difnav_policy.robot.rotate import RotateCapture, RotateConfig, wrap
 from difnav_policy.robot.sync import ApproximateTimeSync
 
@@ -140,10 +140,10 @@ class PanoramaAssemblerNode(Node):
         self.rgb_supersample = p("rgb_supersample", 1, "colour samples per pixel and axis, "
                                  "averaged (1: nearest neighbour, like the renderer's one ray "
                                  "per pixel); depth is always nearest")
-        self.fill = p("fill", "miss", "what pixels no camera covers read: miss (rgb 0, depth "
-                      "max_depth, as a ray that hits nothing in the simulator) or nearest (the "
+        self.fill = p("fill", DEFAULT_FILL, "what pixels no camera covers read: nearest (the "
                       "nearest covered pixel of the same view: the top and bottom bands of 4:3 "
-                      "cameras continue the ceiling and floor)")
+                      "cameras continue the ceiling and floor) or miss (rgb 0, depth max_depth, "
+                      "as a ray that hits nothing in the simulator)")
         self.frame_id = p("frame_id", "base_link", "frame_id of the published panorama")
         if self.fill not in FILLS:
             raise ValueError(f"fill must be one of {', '.join(FILLS)}, got {self.fill!r}")
@@ -447,7 +447,7 @@ class PanoramaAssemblerNode(Node):
             f"maps built in {elapsed * 1e3:.0f} ms; coverage per view (heading order, rgb and "
             f"depth): {text} (mean {coverage.mean():.3f}); uncovered pixels read "
             + ("the nearest covered pixel of their view" if self.fill == "nearest"
-               else "rgb 0, depth max_depth (fill:=nearest continues the views instead)"))
+               else "rgb 0, depth max_depth"))
         if coverage.min() < 1.0:
             self.get_logger().warning(
                 f"{(1.0 - coverage.mean()) * 100:.1f}% of the panorama is seen by no camera "

@@ -52,13 +52,14 @@ Geometry:
   camera's right, so column width/4 looks at -90 deg, column 3 width/4 at +90 deg, the edges
   behind), row 0 is straight up. Every ray is covered.
 
-Fill and coverage: a target pixel that no camera covers (or whose camera sent no image) reads as
-rgb 0 (black) and depth max_depth: exactly what the simulator renders for a ray that hits
-nothing (difnav_sim.rendering.panorama: MISS_COLOUR 0, misses = max_depth) and what the policy
-reads a NaN depth as, so the policy sees an uncovered region as it saw "nothing there" in
-training rather than as a wall at the lens (depth 0 never occurs in training). Beware that this
-reads as open space: PanoramaMaps.coverage ([V], the fraction of each view's pixels with both rgb
-and depth sources; rgb only when no camera has depth) says how much of each view is real.
+Fill and coverage: with fill "miss" a target pixel that no camera covers (or whose camera sent
+no image) reads as rgb 0 (black) and depth max_depth: exactly what the simulator renders for a
+ray that hits nothing (difnav_sim.rendering.panorama: MISS_COLOUR 0, misses = max_depth) and
+what the policy reads a NaN depth as, so the policy sees an uncovered region as it saw "nothing
+there" in training rather than as a wall at the lens (depth 0 never occurs in training). Beware
+that this reads as open space: PanoramaMaps.coverage ([V], the fraction of each view's pixels
+with both rgb and depth sources; rgb only when no camera has depth) says how much of each view
+is real.
 With fill "nearest" (build_maps), each pixel no camera of the rig covers copies instead the
 nearest covered pixel of its own view (scipy.ndimage.distance_transform_edt, precomputed with
 the maps): the top and bottom bands of 4:3 cameras then continue the ceiling and floor above and
@@ -101,6 +102,9 @@ DEPTH_ENCODINGS: dict[str, tuple[str, float]] = {
 KINDS = ("rgb", "depth")
 RGB_FILL = 0
 FILLS = ("miss", "nearest")  # what uncovered pixels read (see the module docstring)
+# The panorama_assembler node's and the robot-bag reader's fill: with four 4:3 cameras the
+# bundled checkpoint reached SR 41.7 with it against 0.0 with "miss" (docs/experiments.md ROBOT-1).
+DEFAULT_FILL = "nearest"
 # Normalised image radius (tan of the angle off axis) up to which a distortion model is searched
 # for its monotonic range: 8 is about 83 degrees off axis.
 _MAX_RADIUS = 8.0
