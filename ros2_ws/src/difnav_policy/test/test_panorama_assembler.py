@@ -374,3 +374,14 @@ def test_sync_recovers_from_a_clock_jump_and_takes_unstamped_streams():
     for round_ in range(3):
         assert zero.add(0, 0, f"a{round_}") is None
         assert zero.add(1, 0, f"b{round_}") == (0, [f"a{round_}", f"b{round_}"])
+
+
+def test_the_assembler_benchmark_times_the_nodes_fill(capsys):
+    from difnav_policy.robot.bench_assembler import main
+
+    assert main(["--repeats", "2", "--width", "64", "--height", "48", "--size", "16"]) == 0
+    out = capsys.readouterr().out
+    assert "fill nearest" in out and "ms per frame" in out
+    assert main(["--repeats", "2", "--width", "64", "--height", "48", "--size", "16",
+                 "--fill", "miss"]) == 0
+    assert "fill miss" in capsys.readouterr().out

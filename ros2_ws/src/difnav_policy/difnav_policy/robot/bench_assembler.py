@@ -1,7 +1,7 @@
 """Time the panorama assembler per frame: `python -m difnav_policy.robot.bench_assembler`.
 
 Default: 4 cameras of 640x480 RGB-D (rgb8 + 32FC1; --depth-encoding 16UC1 for millimetres) at
-yaw 0, 90, 180, 270 deg with --hfov-deg 100 -> 12 views of 64x64 at 90 deg. Prints the time to
+yaw 0, 90, 180, 270 deg with --hfov-deg 100 -> 12 views of 64x64 at 90 deg, the node's fill. Prints the time to
 build the maps once, the median (and 90th percentile) per frame of PanoramaMaps.assemble on
 image buffers wrapped as SourceImage (as the node does with each message's data), and, when
 rclpy's message classes import, the same plus wrapping the 8 sensor_msgs/Image messages and
@@ -17,8 +17,8 @@ import time
 
 import numpy as np
 
-from difnav_policy.robot.assembler import (CameraPose, PinholeCamera, SourceCamera, SourceImage,
-                                           ViewSpec, build_maps)
+from difnav_policy.robot.assembler import (DEFAULT_FILL, FILLS, CameraPose, PinholeCamera,
+                                           SourceCamera, SourceImage, ViewSpec, build_maps)
 
 
 def rig(cameras: int, width: int, height: int, hfov_deg: float) -> list[SourceCamera]:
@@ -55,13 +55,15 @@ def main(argv=None) -> int:
     parser.add_argument("--size", type=int, default=64, help="view width and height [px]")
     parser.add_argument("--rgb-supersample", type=int, default=1)
     parser.add_argument("--depth-encoding", default="32FC1", choices=["32FC1", "16UC1"])
+    parser.add_argument("--fill", default=DEFAULT_FILL, choices=FILLS,
+                        help=f"what uncovered pixels read (default {DEFAULT_FILL}, the node's)")
     parser.add_argument("--repeats", type=int, default=200)
     args = parser.parse_args(argv)
 
     view = ViewSpec(num_views=args.views, width=args.size, height=args.size)
     cameras = rig(args.cameras, args.width, args.height, args.hfov_deg)
     start = time.perf_counter()
-    maps = build_maps(view, cameras, rgb_supersample=args.rgb_supersample)
+    maps = build_maps(view, cameras, rgb_supersample=args.rgb_supersample, fill=args.fill)
     build_ms = (time.perf_counter() - start) * 1e3
 
     rng = np.random.default_rng(0)
@@ -84,7 +86,8 @@ def main(argv=None) -> int:
 
     timing = _median_ms(frame, args.repeats)
     print(f"{args.cameras} x {w}x{h} RGB-D ({args.depth_encoding}, hfov {args.hfov_deg:g} deg) -> "
-          f"{args.views} x {args.size}x{args.size}, rgb_supersample {args.rgb_supersample}")
+          f"{args.views} x {args.size}x{args.size}, rgb_supersample {args.rgb_supersample}, "
+          f"fill {args.fill}")
     print(f"coverage per view: {' '.join(f'{c:.3f}' for c in maps.coverage)} "
           f"(mean {maps.coverage.mean():.3f})")
     print(f"build_maps: {build_ms:.1f} ms (once per calibration)")
