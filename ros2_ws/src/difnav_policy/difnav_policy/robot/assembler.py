@@ -103,7 +103,8 @@ KINDS = ("rgb", "depth")
 RGB_FILL = 0
 FILLS = ("miss", "nearest")  # what uncovered pixels read (see the module docstring)
 # The panorama_assembler node's and the robot-bag reader's fill: with four 4:3 cameras the
-# bundled checkpoint reached SR 41.7 with it against 0.0 with "miss" (docs/experiments.md ROBOT-1).
+# bundled checkpoint reached SR 41.7 with it against 12.5 with "miss" on 24 val_seen routes
+# (lock-step 54.2; docs/experiments.md ROBOT-1).
 DEFAULT_FILL = "nearest"
 # Normalised image radius (tan of the angle off axis) up to which a distortion model is searched
 # for its monotonic range: 8 is about 83 degrees off axis.
