@@ -115,9 +115,9 @@ def common_episodes(runs: dict[str, list[dict]]) -> dict[str, list[dict]]:
     """Each run's rows restricted to the episode ids every run has, in the first run's order: so
     that a run on a subset (fewer episodes per category) is compared on the same episodes."""
     shared = set.intersection(*({row["episode_id"] for row in rows} for rows in runs.values()))
-    order = [row["episode_id"] for row in next(iter(runs.values())) if row["episode_id"] in shared]
+    position = {row["episode_id"]: i for i, row in enumerate(next(iter(runs.values())))}
     return {label: sorted((row for row in rows if row["episode_id"] in shared),
-                          key=lambda row: order.index(row["episode_id"])) for label, rows in runs.items()}
+                          key=lambda row: position[row["episode_id"]]) for label, rows in runs.items()}
 
 
 def paired_difference(base: list[dict], other: list[dict], key: str = "success",
